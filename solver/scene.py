@@ -447,6 +447,14 @@ class OutputConfig:
         Number of slices along the yarn axis for the yarn-diameter profile.
     renders : bool
         pyvista renders of the fibres coloured by stress in the report.
+    migration_step_um : float
+        Dynamic migration (``fibres = ["migration"]``): the deformed fibres are resampled every
+        this many μm along the yarn axis, like the per-slice points of a scan (default 1 μm).
+    migration_pixel_um : float
+        Pixel size of the slices the fibre sections are painted into to measure the yarn centre
+        and radius as ``ct2fibre centreline`` does (default 1 μm, a scan's voxel).
+    migration_smooth_um : float
+        Gaussian smoothing of that yarn profile along z (σ in μm; 0 = off, the centreline's default).
     """
 
     history: tuple[str, ...] = ("force", "energy")
@@ -456,9 +464,15 @@ class OutputConfig:
     checkpoint_minutes: float = 10.0
     diameter_bins: int = 20
     renders: bool = True
+    migration_step_um: float = 1.0
+    migration_pixel_um: float = 1.0
+    migration_smooth_um: float = 0.0
 
     def __post_init__(self) -> None:
         s = "output"
+        _num(s, "migration_step_um", self.migration_step_um, lo=0, lo_open=True, unit="μm")
+        _num(s, "migration_pixel_um", self.migration_pixel_um, lo=0, lo_open=True, unit="μm")
+        _num(s, "migration_smooth_um", self.migration_smooth_um, lo=0, unit="μm")
         object.__setattr__(self, "history", _choices(s, "history", self.history, HISTORY_OUTPUTS))
         object.__setattr__(self, "fibres", _choices(s, "fibres", self.fibres, FIBRE_OUTPUTS))
         _int(s, "frames", self.frames, lo=0)

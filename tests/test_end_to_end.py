@@ -77,3 +77,19 @@ def test_demo_report_written(demo):
     text = (out / "demo_report.md").read_text()
     for stage in ("stitch", "preprocess", "centreline", "track", "migration", "model"):
         assert f"| {stage} |" in text
+
+
+def test_solver_migration_on_frame0_matches_the_stage(demo):
+    """The solver's dynamic migration on frame 0 uses the stage's analysis and R definition.
+
+    The stage measures the tracked points against the scan's yarn profile; the solver measures
+    the model's nodes (15 μm elements, resampled every voxel) against the same centreline
+    method applied to its fibres painted into slices. The residual is what the scan holds that
+    the tracked fibres do not (the mask's blur and untracked pieces near the top end) and the
+    model's resampling: measured 0.84 vs 0.93 /mm on the demo (before the alignment 1.34).
+    """
+    _, s = demo
+    k_stage = s["stages"]["migration"]["mean_migration_factor_per_mm"]
+    for rotation in ("restricted", "free"):
+        k0 = s["stages"][f"yarn-tension-{rotation}"]["initial_mean_migration_factor_per_mm"]
+        assert k0 == pytest.approx(k_stage, rel=0.2)

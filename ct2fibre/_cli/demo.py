@@ -170,7 +170,8 @@ def _voxel_um(volume: Path) -> float:
     return float(open_volume(volume).voxel_um)
 
 
-def _scene_toml(model_npz: Path, rotation: str, strain: float, friction: float, mass_scaling: float) -> str:
+def _scene_toml(model_npz: Path, rotation: str, strain: float, friction: float, mass_scaling: float,
+                voxel_um: float = 1.0) -> str:
     return f"""# Written by `ct2fibre demo`: yarn tension of the tracked sample's beam model (seed 000 set-up).
 name = "demo-yarn-tension-{rotation}"
 
@@ -193,6 +194,11 @@ mass_scaling = {mass_scaling:g}
 history = ["force", "energy"]
 fibres = ["max_principal_stress", "friction", "normal_force", "migration"]
 frames = 4
+# dynamic migration measured like the migration stage: slices every voxel, the centreline's
+# smoothing
+migration_step_um = {voxel_um:g}
+migration_pixel_um = {voxel_um:g}
+migration_smooth_um = {DEMO_YARN_SMOOTH_UM:g}
 """
 
 
@@ -214,7 +220,8 @@ def _history(results: Path) -> dict:
         summ = run.get("summary", {})
         for key in ("peak_force_N", "initial_slope_N", "max_kinetic_internal_ratio", "max_energy_balance_error",
                     "final_fibres_above_strength_pct", "final_mean_max_principal_stress_MPa",
-                    "final_mean_migration_factor_per_mm", "n_steps", "wall_time_s"):
+                    "initial_mean_migration_factor_per_mm", "final_mean_migration_factor_per_mm", "n_steps",
+                    "wall_time_s"):
             if key in summ:
                 info[key] = summ[key]
     return info
@@ -317,7 +324,7 @@ def run(args: argparse.Namespace) -> int:
             def do_solve(rotation=rotation):
                 scene = out / f"yarn_tension_{rotation}.toml"
                 scene.write_text(_scene_toml(out / "model" / "model.npz", rotation, strain, args.friction,
-                                             args.mass_scaling))
+                                             args.mass_scaling, voxel))
                 res = out / f"results_{rotation}"
                 chain.cli("solver", ["run", str(scene), "--out", str(res)])
                 return _history(res)

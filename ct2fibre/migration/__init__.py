@@ -4,7 +4,8 @@
 K per mm); ``hearle_arrays`` is the vectorised core on plain arrays, cheap
 enough to run on every solver output frame (dynamic migration), with
 ``yarn_profile_from_points`` to get the yarn centre and radius from a
-deformed frame itself.
+deformed frame itself, or ``yarn_from_fibres`` to measure it from fibre
+centrelines exactly as ``ct2fibre centreline`` measures a scan (the stage's R).
 """
 
 from ._analyse import (
@@ -16,6 +17,7 @@ from ._analyse import (
 )
 from ._hearle import HearleArrays, hearle_arrays, yarn_profile_from_points
 from ._plot import plot_migration
+from ._raster import fibre_sections, yarn_from_fibres
 
 __all__ = [
     "analyse_migration",
@@ -27,4 +29,6 @@ __all__ = [
     "hearle_arrays",
     "HearleArrays",
     "yarn_profile_from_points",
+    "yarn_from_fibres",
+    "fibre_sections",
 ]

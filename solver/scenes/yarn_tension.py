@@ -88,15 +88,19 @@ def yarn_diameter_profile(x_m: np.ndarray, axis: np.ndarray, z0_m: float, z1_m: 
 
 
 def _migration_fn():
-    from ct2fibre.migration import hearle_arrays
+    from ct2fibre._shared.types import Fibre
+    from ct2fibre.migration import analyse_migration, yarn_from_fibres
 
-    return hearle_arrays
+    return analyse_migration, yarn_from_fibres, Fibre
 
 
 def _axis_frame(axis: np.ndarray) -> np.ndarray:
-    """(3, 3) rotation whose rows are e1, e2, axis (so ``x @ R.T`` has the axis as z)."""
+    """(3, 3) rotation whose rows are e1, e2, axis (so ``x @ R.T`` has the axis as z).
+
+    The identity for the z axis, so a scan's frame (and its pixel grid) is kept.
+    """
     a = axis / np.linalg.norm(axis)
-    t = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    t = np.array([0.0, 1.0, 0.0]) if abs(a[1]) < 0.9 else np.array([0.0, 0.0, 1.0])
     e1 = np.cross(t, a)
     e1 /= np.linalg.norm(e1)
     return np.stack([e1, np.cross(a, e1), a])
@@ -138,11 +142,12 @@ def build_tension(scene: Scene, geo: BeamGeometry | None = None) -> LoadCase:
     want_fric = "friction" in out.fibres
     want_normal = "normal_force" in out.fibres
     want_mig = "migration" in out.fibres
-    want_dia = "diameter" in out.history or want_mig
     F = geo.n_fibres
     node_fibre = geo.node_fibre
     strength = scene.material.strength
     mig_fn = _migration_fn() if want_mig else None
+    mig_opts = {"step_um": out.migration_step_um, "pixel_um": out.migration_pixel_um,
+                "smooth_um": out.migration_smooth_um}
 
     def strain_of_t(t: float) -> float:
         return float(np.asarray(ramp(t), float) @ axis) / L
@@ -231,7 +236,7 @@ def build_tension(scene: Scene, geo: BeamGeometry | None = None) -> LoadCase:
                     rows["mean_normal_force_N"] = np.where(
                         n > 0, np.bincount(node_fibre[inc], weights=nf[inc], minlength=F) / np.maximum(n, 1), 0.0)
         if want_mig:
-            rows.update(_dynamic_migration(mig_fn, sim.x, geo, axis, top_z(), out.diameter_bins))
+            rows.update(_dynamic_migration(mig_fn, sim.x, geo, axis, mig_opts))
         return rows
 
     dcols = ["record", "time_s", "strain", "z_um", "diameter_um", "n_nodes"] if "diameter" in out.history else None
@@ -301,8 +306,8 @@ def build_tension(scene: Scene, geo: BeamGeometry | None = None) -> LoadCase:
                      yarn_diameter_change_pct=100.0 * (d1 - d0) / d0)
         if want_mig:
             with np.errstate(all="ignore"):
-                k0 = _dynamic_migration(mig_fn, geo.nodes_m, geo, axis, geo.z_top_m, out.diameter_bins)
-                k1 = _dynamic_migration(mig_fn, sim.x, geo, axis, top_z(), out.diameter_bins)
+                k0 = _dynamic_migration(mig_fn, geo.nodes_m, geo, axis, mig_opts)
+                k1 = _dynamic_migration(mig_fn, sim.x, geo, axis, mig_opts)
             d["initial_mean_migration_factor_per_mm"] = float(np.nanmean(k0["migration_factor_per_mm"])) \
                 if np.isfinite(k0["migration_factor_per_mm"]).any() else float("nan")
             d["final_mean_migration_factor_per_mm"] = float(np.nanmean(k1["migration_factor_per_mm"])) \
@@ -320,25 +325,40 @@ def build_tension(scene: Scene, geo: BeamGeometry | None = None) -> LoadCase:
     )
 
 
-def _dynamic_migration(fn, x_m, geo: BeamGeometry, axis, z_top_m: float, n_bins: int) -> dict:
+def _dynamic_migration(fn, x_m, geo: BeamGeometry, axis, opts: dict) -> dict:
     """Hearle's Ȳ, D, I, K of every fibre on the current shape (dynamic migration).
 
-    The yarn centre and radius come from the deformed nodes themselves (:func:`yarn_diameter_profile`,
-    radius = √2·r_rms per slice); :func:`ct2fibre.migration.hearle_arrays` does the rest (μm in,
-    I and K converted to per mm).
+    The same code and definitions as the ``ct2fibre migration`` stage on a scan: the node
+    positions (μm, yarn axis as z) are the fibre centrelines, resampled every
+    ``migration_step_um`` along z like the tracked points of a scan
+    (:func:`ct2fibre.migration.analyse_migration` with ``step_um``); the yarn centre and radius
+    R come from :func:`ct2fibre.migration.yarn_from_fibres`, which paints the fibre sections
+    into slices and measures them as ``ct2fibre centreline`` measures a scan (trimmed centroid,
+    radius holding 95 % of the fibre area, optional smoothing along z).
     """
+    analyse, yarn_from_fibres, Fibre = fn
     R = _axis_frame(axis)
     x_um = (np.asarray(x_m) @ R.T) * 1e6
-    z, d, centre, _ = yarn_diameter_profile(x_m, axis, geo.z_bottom_m, z_top_m, n_bins)
-    ok = np.isfinite(d) & (d > 0)
+    start = geo.fibre_node_start
+    step = opts["step_um"]
     nan = np.full(geo.n_fibres, np.nan)
-    if ok.sum() < 2:
-        return {"mean_fibre_position": nan, "rms_deviation": nan, "migration_intensity_per_mm": nan,
-                "migration_factor_per_mm": nan}
-    c_um = (centre[ok] @ R.T) * 1e6
-    h = fn(x_um, geo.fibre_node_start, z[ok] * 1e6, c_um[:, :2], 0.5 * d[ok] * 1e6)
-    return {"mean_fibre_position": h.mean_position, "rms_deviation": h.rms_deviation,
-            "migration_intensity_per_mm": h.intensity * 1e3, "migration_factor_per_mm": h.factor * 1e3}
+    empty = {"mean_fibre_position": nan, "rms_deviation": nan, "migration_intensity_per_mm": nan,
+             "migration_factor_per_mm": nan}
+    z_lo, z_hi = float(x_um[:, 2].min()), float(x_um[:, 2].max())
+    z_planes = np.arange(np.ceil(z_lo / step) * step, z_hi, step)  # slices inside the fibres' span
+    if z_planes.size < 2:
+        return empty
+    rad_um = np.bincount(geo.element_fibre, weights=geo.radius_m, minlength=geo.n_fibres) \
+        / np.maximum(np.bincount(geo.element_fibre, minlength=geo.n_fibres), 1) * 1e6
+    yarn = yarn_from_fibres(x_um, start, rad_um, z_planes, pixel_um=opts["pixel_um"],
+                            smooth_um=opts["smooth_um"] or None)
+    if yarn.valid.sum() < 2:
+        return empty
+    fibres = [Fibre(int(geo.fibre_ids[f]), x_um[start[f]:start[f + 1]]) for f in range(geo.n_fibres)]
+    h = analyse(fibres, yarn, step_um=step)
+    return {"mean_fibre_position": h.mean_fibre_position, "rms_deviation": h.rms_deviation,
+            "migration_intensity_per_mm": h.migration_intensity_per_mm,
+            "migration_factor_per_mm": h.migration_factor_per_mm}
 
 
 def build(scene: Scene) -> LoadCase:
