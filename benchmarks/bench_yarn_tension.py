@@ -1,22 +1,29 @@
-"""Benchmark: yarn tension (seed 000 set-up) cost against fibres × length, and the study-scale estimate.
+"""Benchmark: yarn tension (seed 000 set-up) at the study's scale, measured, with smaller sizes alongside.
 
-Two tables:
+The model is the real one: the ``ring-spun`` phantom preset (the study's yarn: 29.53 tex PET,
+7.04 turns/cm, ≈ 270 fibres in the cross-section, staple fibres) at a length of 15 mm
+(``n_slices`` = 15 mm / 0.81147 μm), 15 μm elements, μ = 0.3, restricted end rotation,
+100 mm/min to 30 % strain at the study's mass scaling 1e9. Each size is built (phantom → beam
+model, timed), then ``--steps`` steps are run after a short warm-up, in a child process each
+(peak memory = its RSS):
 
-A. Complete runs to 30 % strain at 100 mm/min, mass scaling 1e9, 15 μm elements, μ = 0.3,
-   restricted end rotation, on small helical bundles (``[geometry.helix]``, 7.04 turns/cm):
-   wall time, steps, time per step, peak memory (RSS of the process), max energy-balance error
-   and the kinetic/internal ratio the report shows, with the loading time in axial wave transits
-   and the mass scaling the report suggests for a quasi-static run.
-B. The study scale (≈ 270 fibres, 15 mm, 15 μm elements, 30 % strain), EXTRAPOLATED from the
-   measured cost per element-step of table A's largest size and the stable step of a 15 μm
-   element (it does not depend on the length): time = steps × elements × cost per element-step.
-   Run it for real with ``--full`` only on an idle machine.
+- with contact: total cost per step, split into the contact search (pair list), the contact
+  pair forces, and the rest (beams, time integration, bookkeeping);
+- beams only (same geometry, no ``[contact]``): the beam and integrator cost on its own;
+- the stable step dt, with the limits behind it (all times the safety factor): the axial one
+  of the shortest element (L·√(ρ·ms/E)), the beams' (axial, bending, torsion, shear–rotation)
+  and the contact penalty's, so one sees what sets dt, the number of steps to
+  30 % strain (t_end / dt) and the projected wall time = steps × cost per step;
+- the energy-balance error and the kinetic/internal energy ratio at the last step run.
+
+``--rotary-inertia-scaling`` and ``--skin-um`` (contact Verlet skin) are the scene-level levers;
+pass several values to compare them in one run (interleaved, same load).
 
 Usage::
 
-    nice python benchmarks/bench_yarn_tension.py            # table A (small sizes) + B (extrapolated)
-    nice python benchmarks/bench_yarn_tension.py --quick    # two sizes only
-    nice python benchmarks/bench_yarn_tension.py --full     # also run the study-scale case
+    nice python benchmarks/bench_yarn_tension.py                      # 1, 3 and 15 mm, 200 steps
+    nice python benchmarks/bench_yarn_tension.py --lengths-mm 1 --steps 100
+    nice python benchmarks/bench_yarn_tension.py --lengths-mm 15 --skin-um 2.5,5,10
 """
 
 from __future__ import annotations
@@ -24,139 +31,108 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import subprocess
 import sys
-import tempfile
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
 _CHILD = r"""
-import json, sys, time, resource
-from solver.scene import scene_from_dict
-from solver.scenes import run_scene
-n, L, strain, out = int(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
-scene = scene_from_dict({
-    "name": f"bench-{n}x{L}",
-    "geometry": {"fibre_radius_um": 5, "element_length_um": 15,
-                 "helix": {"n_fibres": n, "length_um": L, "twist_turns_per_cm": 7.04}},
-    "contact": {"friction": 0.3},
-    "load": {"kind": "yarn-tension", "end_rotation": "restricted", "strain": strain,
-             "rate_mm_per_min": 100, "mass_scaling": 1e9},
-    "output": {"history": ["force", "energy"], "frames": 0, "records": 20, "renders": False,
-               "checkpoint_minutes": 10},
-    "solver": {"check_every": 20, "dt_safety": float(sys.argv[5]), "threads": "serial"},
-})
-t = time.perf_counter()
-res = run_scene(scene, out)
-wall = time.perf_counter() - t
-s = res.summary
-print(json.dumps({"status": res.status, "wall_s": s["wall_time_s"], "total_s": wall, "diagnosis": res.diagnosis, "steps": s["n_steps"], "dt_s": s["dt_s"],
-                  "elements": s.get("n_elements"), "energy_err": s.get("max_energy_balance_error"),
-                  "ke_ratio": s.get("max_kinetic_internal_ratio"), "final_force_N": s.get("final_force_N"),
-                  "transits": s.get("loading_to_transit_ratio"), "qs_ms": s.get("quasi_static_mass_scaling"),
-                  "rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}))
-"""
-
-
-_STEP_CHILD = r"""
-import json, sys, time, resource
+import json, math, sys, time, resource
+import numpy as np
 from solver.scene import scene_from_dict
 from solver.scenes.yarn_tension import build_tension
-n, L, mu = int(sys.argv[1]), float(sys.argv[2]), sys.argv[3]
-d = {"name": "b", "geometry": {"fibre_radius_um": 5, "element_length_um": 15,
-     "helix": {"n_fibres": n, "length_um": L, "twist_turns_per_cm": 7.04}},
-     "load": {"kind": "yarn-tension", "strain": 0.3, "mass_scaling": 1e9},
-     "output": {"history": ["force"], "frames": 0, "records": 20, "renders": False},
-     "solver": {"dt_safety": 0.5, "threads": "serial", "check_every": 50}}
+from solver.scenes._geometry import scene_geometry
+from solver.elements import element_stable_dt
+length_um, n_steps, mu, rs, skin = float(sys.argv[1]), int(sys.argv[2]), sys.argv[3], float(sys.argv[4]), sys.argv[5]
+d = {"name": "bench", "geometry": {"element_length_um": 15,
+     "phantom": {"preset": "ring-spun", "seed": 0, "params": {"n_slices": int(round(length_um / 0.81147))}}},
+     "load": {"kind": "yarn-tension", "end_rotation": "restricted", "strain": 0.3, "rate_mm_per_min": 100,
+              "mass_scaling": 1e9},
+     "output": {"history": ["force", "energy"], "frames": 0, "records": 100, "renders": False},
+     "solver": {"threads": "serial", "check_every": 50, "rotary_inertia_scaling": rs}}
 if mu != "none":
     d["contact"] = {"friction": float(mu)}
-sim = build_tension(scene_from_dict(d)).sim
-sim.step(50)
+    if skin != "default":
+        d["contact"]["skin_um"] = float(skin)
+t0 = time.perf_counter()
+scene = scene_from_dict(d)
+geo = scene_geometry(scene)
+t_geo = time.perf_counter() - t0
+case = build_tension(scene, geo)
+sim = case.sim
+t_build = time.perf_counter() - t0
 c = sim.providers[0] if sim.providers else None
-if c:
+warm = 20
+sim.step(warm)
+if c is not None:
     c.search_time_s = c.force_time_s = 0.0
-t = time.perf_counter(); sim.step(200); w = time.perf_counter() - t
-print(json.dumps({"us_step": w / 200 * 1e6, "elements": sim.system.n_elements, "dt_s": sim.dt,
-                  "search_us": c.search_time_s / 200 * 1e6 if c else 0.0,
-                  "force_us": c.force_time_s / 200 * 1e6 if c else 0.0, "pairs": c.n_pairs if c else 0,
+t = time.perf_counter()
+sim.step(n_steps)
+w = time.perf_counter() - t
+e = sim.energies()
+ms = sim.mass_scaling if hasattr(sim, "mass_scaling") else 1e9
+mat = sim.system.material
+dt_ax = float(np.min(sim.system.rest_length_m)) * math.sqrt(1e9 * mat.density_kg_m3 / mat.E1_Pa)
+dt_beam = float(element_stable_dt(sim.system, 1e9, rs).min())
+dt_contact = float(c.stable_dt()) if c is not None else math.inf
+print(json.dumps({"elements": int(sim.system.n_elements), "fibres": int(geo.n_fibres), "length_mm": geo.length_m * 1e3,
+                  "t_geometry_s": t_geo, "t_build_s": t_build, "steps": n_steps, "dt_s": sim.dt, "dt_axial_s": dt_ax * sim.dt_safety,
+                  "dt_beam_s": dt_beam * sim.dt_safety, "dt_contact_s": dt_contact * sim.dt_safety,
+                  "t_end_s": case.t_end_s, "us_step": w / n_steps * 1e6,
+                  "search_us": c.search_time_s / n_steps * 1e6 if c else 0.0,
+                  "force_us": c.force_time_s / n_steps * 1e6 if c else 0.0, "pairs": int(c.n_pairs) if c else 0,
+                  "energy_err": e["energy_balance_error"], "ke_ratio": e["kinetic_internal_ratio"],
+                  "strain_reached": case.strain_of_t(sim.t),
                   "rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}))
 """
 
 
-def step_cost(n: int, length_um: float, mu: str) -> dict:
+def measure(length_um: float, steps: int, mu: str, rs: float = 1.0, skin: str = "default") -> dict:
+    """Build the ring-spun yarn of ``length_um`` and time ``steps`` steps in a child process."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    p = subprocess.run([sys.executable, "-c", _STEP_CHILD, str(n), str(length_um), mu], cwd=ROOT, env=env,
-                       capture_output=True, text=True)
+    p = subprocess.run([sys.executable, "-c", _CHILD, str(length_um), str(steps), mu, str(rs), skin], cwd=ROOT,
+                       env=env, capture_output=True, text=True)
     if p.returncode != 0:
-        raise RuntimeError(p.stderr[-2000:])
+        raise RuntimeError(p.stderr[-3000:])
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
-def run_case(n: int, length_um: float, strain: float, dt_safety: float = 0.5) -> dict:
-    with tempfile.TemporaryDirectory() as tmp:
-        env = {**os.environ, "PYTHONPATH": str(ROOT)}
-        p = subprocess.run([sys.executable, "-c", _CHILD, str(n), str(length_um), str(strain), f"{tmp}/r", str(dt_safety)],
-                           cwd=ROOT, env=env, capture_output=True, text=True)
-        if p.returncode != 0:
-            raise RuntimeError(p.stderr[-2000:])
-        return json.loads(p.stdout.strip().splitlines()[-1])
+def _floats(s: str) -> list[float]:
+    return [float(v) for v in s.split(",") if v.strip()]
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--full", action="store_true", help="also run the study-scale case (idle machine only)")
+    ap.add_argument("--lengths-mm", default="1,3,15", help="yarn lengths (mm), comma-separated (default 1,3,15)")
+    ap.add_argument("--steps", type=int, default=200, help="steps timed per size (after 20 warm-up steps)")
+    ap.add_argument("--mu", default="0.3", help="friction coefficient (default 0.3)")
+    ap.add_argument("--rotary-inertia-scaling", default="1", help="values to compare, comma-separated (default 1)")
+    ap.add_argument("--skin-um", default="default", help="contact Verlet skin values (μm) to compare, or 'default'")
     args = ap.parse_args(argv)
-    sizes = [(7, 500.0), (19, 500.0)] if args.quick else [(7, 500.0), (7, 1000.0), (19, 1000.0), (37, 1000.0)]
-    step_sizes = [(19, 1000.0), (37, 2000.0)] if args.quick else [(19, 1000.0), (37, 2000.0), (61, 2000.0)]
-    run_case(7, 150.0, 0.01)  # warm the numba cache outside the timings
-    print("A. yarn tension to 30 % strain (100 mm/min, mass scaling 1e9, 15 μm elements, μ = 0.3, restricted, "
-          "dt_safety 0.5, serial kernels; wall = the run loop, without report/plots)")
-    print(f"{'fibres':>6} {'length_mm':>9} {'elements':>8} {'steps':>6} {'dt_s':>9} {'wall_s':>7} "
-          f"{'us/step':>8} {'ns/el-step':>10} {'peak_MB':>7} {'energy_err':>10} {'KE/U max':>8} {'F_N':>8} "
-          f"{'transits':>8} {'qs mass scaling':>15}")
-    for n, L in sizes:
-        r = run_case(n, L, 0.3)
-        per_step = r["wall_s"] / max(r["steps"], 1)
-        per_el = per_step / max(r["elements"], 1)
-        print(f"{n:>6} {L / 1e3:>9.2f} {r['elements']:>8} {r['steps']:>6} {r['dt_s']:>9.3g} {r['wall_s']:>7.2f} "
-              f"{per_step * 1e6:>8.1f} {per_el * 1e9:>10.1f} {r['rss_MB']:>7.0f} {r['energy_err'] or 0:>10.2e} "
-              f"{r['ke_ratio'] or 0:>8.3f} {r['final_force_N'] or 0:>8.3g} {r['transits'] or 0:>8.3g} "
-              f"{r['qs_ms'] or 0:>15.3g}  {r['status']}")
-    print()
-    print("C. cost per step (200 steps after 50), serial kernels: beams only vs beams + contact (μ = 0.3)")
-    print(f"{'fibres':>6} {'length_mm':>9} {'elements':>8} {'beam us/step':>12} {'ns/el':>6} {'+contact us/step':>16} "
-          f"{'ns/el':>6} {'search us':>9} {'pairs us':>8} {'pairs':>7} {'peak_MB':>7}")
-    last = None
-    for n, L in step_sizes:
-        b = step_cost(n, L, "none")
-        c = step_cost(n, L, "0.3")
-        E = b["elements"]
-        print(f"{n:>6} {L / 1e3:>9.2f} {E:>8} {b['us_step']:>12.0f} {b['us_step'] / E * 1e3:>6.0f} "
-              f"{c['us_step']:>16.0f} {c['us_step'] / E * 1e3:>6.0f} {c['search_us']:>9.0f} {c['force_us']:>8.0f} "
-              f"{c['pairs']:>7} {c['rss_MB']:>7.0f}")
-        last = (n, L, b, c)
-    # B. extrapolation to the study scale
-    n_full, L_full = 270, 15000.0
-    n, L, b, c = last
-    el_full = b["elements"] * (n_full / n) * (L_full / L)
-    t_end = 0.3 * L_full * 1e-3 / (100.0 / 60.0)  # s
-    steps_full = t_end / c["dt_s"]
-    print()
-    print("B. study scale (270 fibres, 15 mm, 15 μm elements, 30 % strain): EXTRAPOLATED from table C, not run")
-    print(f"   elements ≈ {el_full:,.0f}, steps ≈ {steps_full:,.0f} (dt {c['dt_s']:.3g} s, independent of the length)")
-    for what, r in (("beams only", b), ("beams + contact", c)):
-        per_el = r["us_step"] * 1e-6 / r["elements"]
-        print(f"   {what:<16}: {per_el * 1e9:6.0f} ns per element-step (at {n} fibres × {L / 1e3:.1f} mm) → "
-              f"≈ {steps_full * el_full * per_el / 60:,.0f} min (target < 30 min on 2 cores)")
-    print(f"   memory: ≈ {c['rss_MB']:.0f} MB peak at {c['elements']} elements (mostly the interpreter and numba)")
-    if args.full:
-        t = time.perf_counter()
-        r = run_case(n_full, L_full, 0.3)
-        print(f"   measured: {json.dumps(r)} in {time.perf_counter() - t:.0f} s")
+    lengths = _floats(args.lengths_mm)
+    rss = _floats(args.rotary_inertia_scaling)
+    skins = [s.strip() for s in args.skin_um.split(",")]
+    print(f"ring-spun phantom, 15 μm elements, 100 mm/min to 30 %, mass scaling 1e9, μ = {args.mu}, restricted, "
+          f"serial kernels; {args.steps} steps timed after 20; projected = steps to 30 % × cost per step")
+    head = (f"{'mm':>5} {'fibres':>6} {'elements':>8} {'build_s':>7} {'rot.sc':>6} {'skin':>7} {'dt_s':>9} "
+            f"{'dt_ax_s':>9} {'dt_beam':>9} {'dt_cont':>9} {'steps30%':>9} {'beams us':>9} {'search us':>9} {'pairs us':>9} {'rest us':>8} "
+            f"{'total us':>9} {'proj min':>8} {'beams min':>9} {'peak MB':>7} {'E err':>8} {'KE/U':>7}")
+    print(head)
+    for L in lengths:
+        for rs in rss:
+            b = measure(L * 1e3, args.steps, "none", rs)
+            for skin in skins:
+                c = measure(L * 1e3, args.steps, args.mu, rs, skin) if args.mu != "none" else b
+                n30 = c["t_end_s"] / c["dt_s"]
+                rest = c["us_step"] - c["search_us"] - c["force_us"]
+                print(f"{c['length_mm']:>5.2f} {c['fibres']:>6} {c['elements']:>8} {c['t_build_s']:>7.1f} {rs:>6g} "
+                      f"{skin:>7} {c['dt_s']:>9.3g} {c['dt_axial_s']:>9.3g} {c['dt_beam_s']:>9.3g} {c['dt_contact_s']:>9.3g} {n30:>9,.0f} {b['us_step']:>9.0f} "
+                      f"{c['search_us']:>9.0f} {c['force_us']:>9.0f} {rest:>8.0f} {c['us_step']:>9.0f} "
+                      f"{n30 * c['us_step'] * 1e-6 / 60:>8.1f} {b['t_end_s'] / b['dt_s'] * b['us_step'] * 1e-6 / 60:>9.1f} "
+                      f"{c['rss_MB']:>7.0f} {c['energy_err']:>8.2e} {c['ke_ratio']:>7.3g}", flush=True)
+    print("rest us = total − contact search − contact pair forces (beams, integration, bookkeeping); "
+          "beams us = the same geometry without contact")
     return 0
 
 

@@ -345,13 +345,19 @@ class ContactConfig:
         Initial penetrations: ``"keep"`` takes them as the stress-free state (the study resolves
         overclosures strain-free), ``"report"`` pushes them apart from t = 0, ``"ramp"`` pushes
         them out over the first 5 % of the run.
+    skin_um : float, optional
+        Verlet skin of the contact search (μm): pairs closer than the radii plus the skin are
+        listed, and the list is rebuilt once a node moved half the skin. Default (none): the
+        mean fibre radius. Larger: fewer rebuilds, more listed pairs.
     """
 
     friction: float = 0.3
     penalty_scale: float = 1.0
     overclosure: str = "keep"
+    skin_um: float | None = None
 
     def __post_init__(self) -> None:
+        _num("contact", "skin_um", self.skin_um, lo=0, lo_open=True, unit="μm", allow_none=True)
         _num("contact", "friction", self.friction, lo=0, hi=2)
         _num("contact", "penalty_scale", self.penalty_scale, lo=0, lo_open=True)
         _choice("contact", "overclosure", self.overclosure, ("keep", "report", "ramp"))
@@ -489,7 +495,9 @@ class SolverConfig:
 
     ``threads``: ``"auto"`` (numba threads from ``solver.integrate.PARALLEL_MIN_ELEMENTS``
     elements), ``"serial"`` or ``"parallel"``; on a shared machine ``"serial"`` avoids thread
-    contention.
+    contention. ``rotary_inertia_scaling`` (≥ 1, default 1) multiplies the nodal rotary inertia
+    (:class:`solver.Simulation`): it raises the stable step when the shear–rotation or bending
+    mode, not the axial one, limits it; the run's summary reports it.
     """
 
     dt_safety: float = 0.8
@@ -498,9 +506,11 @@ class SolverConfig:
     check_every: int = 100
     quasi_static: bool = False
     threads: str = "auto"
+    rotary_inertia_scaling: float = 1.0
 
     def __post_init__(self) -> None:
         s = "solver"
+        _num(s, "rotary_inertia_scaling", self.rotary_inertia_scaling, lo=1, unit="(factor ≥ 1)")
         _choice(s, "threads", self.threads, ("auto", "serial", "parallel"))
         _num(s, "dt_safety", self.dt_safety, lo=0, lo_open=True, hi=1)
         _num(s, "target_dt_s", self.target_dt_s, lo=0, lo_open=True, unit="s", allow_none=True)

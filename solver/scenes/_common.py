@@ -43,6 +43,7 @@ def simulation_kwargs(scene: Scene) -> dict:
         energy_tolerance=s.energy_tolerance,
         check_every=s.check_every,
         quasi_static=s.quasi_static,
+        rotary_inertia_scaling=s.rotary_inertia_scaling,
     )
     if s.threads != "auto":
         kw["parallel"] = s.threads == "parallel"
@@ -65,6 +66,8 @@ def contact_providers(scene: Scene, t_end_s: float = 1.0) -> list:
     # nearly parallel tracked fibres (the node rules switch contacts at depth there)
     kw = {"friction": c.friction, "penalty_scale": c.penalty_scale, "overclosure": c.overclosure,
           "pairing": "groups"}
+    if c.skin_um is not None:
+        kw["skin_m"] = c.skin_um * 1e-6
     if c.overclosure == "ramp":
         kw["overclosure_ramp_s"] = 0.05 * t_end_s
     return [BeamContact(**kw)]

@@ -276,6 +276,7 @@ def build_tension(scene: Scene, geo: BeamGeometry | None = None) -> LoadCase:
             "rate_mm_per_min": ld.rate_mm_per_min,
             "end_rotation": rot,
             "mass_scaling": ld.mass_scaling,
+            "rotary_inertia_scaling": scene.solver.rotary_inertia_scaling,
             "friction": scene.contact.friction if scene.contact else None,
         }
         if "kinetic_internal_ratio" in h:
