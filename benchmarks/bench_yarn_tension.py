@@ -7,8 +7,10 @@ The model is the real one: the ``ring-spun`` phantom preset (the study's yarn: 2
 model, timed), then ``--steps`` steps are run after a short warm-up, in a child process each
 (peak memory = its RSS):
 
-- with contact: total cost per step, split into the contact search (pair list), the contact
-  pair forces, and the rest (beams, time integration, bookkeeping);
+- with contact: total cost per step, split into the contact search (the per-step skin test),
+  the contact pair forces, and the rest (beams, time integration, bookkeeping); pair-list
+  rebuilds are rare in the first steps, so three are forced and timed and their number to 30 %
+  is estimated from the stretch (0.15 L of relative end motion / half the skin);
 - beams only (same geometry, no ``[contact]``): the beam and integrator cost on its own;
 - the stable step dt, with the limits behind it (all times the safety factor): the axial one
   of the shortest element (L·√(ρ·ms/E)), the beams' (axial, bending, torsion, shear–rotation)
@@ -16,8 +18,8 @@ model, timed), then ``--steps`` steps are run after a short warm-up, in a child 
   30 % strain (t_end / dt) and the projected wall time = steps × cost per step;
 - the energy-balance error and the kinetic/internal energy ratio at the last step run.
 
-``--rotary-inertia-scaling`` and ``--skin-um`` (contact Verlet skin) are the scene-level levers;
-pass several values to compare them in one run (interleaved, same load).
+``--rotary-inertia-scaling``, ``--skin-um`` (contact Verlet skin) and ``--penalty-scale`` are the
+scene-level levers; pass several values to compare them in one run (interleaved, same load).
 
 Usage::
 
@@ -44,7 +46,8 @@ from solver.scene import scene_from_dict
 from solver.scenes.yarn_tension import build_tension
 from solver.scenes._geometry import scene_geometry
 from solver.elements import element_stable_dt
-length_um, n_steps, mu, rs, skin = float(sys.argv[1]), int(sys.argv[2]), sys.argv[3], float(sys.argv[4]), sys.argv[5]
+length_um, n_steps, mu, rs, skin, pen = (float(sys.argv[1]), int(sys.argv[2]), sys.argv[3], float(sys.argv[4]),
+                                         sys.argv[5], float(sys.argv[6]))
 d = {"name": "bench", "geometry": {"element_length_um": 15,
      "phantom": {"preset": "ring-spun", "seed": 0, "params": {"n_slices": int(round(length_um / 0.81147))}}},
      "load": {"kind": "yarn-tension", "end_rotation": "restricted", "strain": 0.3, "rate_mm_per_min": 100,
@@ -52,7 +55,7 @@ d = {"name": "bench", "geometry": {"element_length_um": 15,
      "output": {"history": ["force", "energy"], "frames": 0, "records": 100, "renders": False},
      "solver": {"threads": "serial", "check_every": 50, "rotary_inertia_scaling": rs}}
 if mu != "none":
-    d["contact"] = {"friction": float(mu)}
+    d["contact"] = {"friction": float(mu), "penalty_scale": pen}
     if skin != "default":
         d["contact"]["skin_um"] = float(skin)
 t0 = time.perf_counter()
@@ -71,6 +74,15 @@ t = time.perf_counter()
 sim.step(n_steps)
 w = time.perf_counter() - t
 e = sim.energies()
+# a pair-list rebuild (the broad phase) rarely happens in the first steps; time three forced ones
+rebuild_s, skin_m, n_rb0 = 0.0, 0.0, 0
+if c is not None:
+    skin_m = float(c._skin)
+    n_rb0 = int(c.n_rebuilds)
+    t = time.perf_counter()
+    for _ in range(3):
+        c._rebuild(np.array(sim.x))
+    rebuild_s = (time.perf_counter() - t) / 3
 ms = sim.mass_scaling if hasattr(sim, "mass_scaling") else 1e9
 mat = sim.system.material
 dt_ax = float(np.min(sim.system.rest_length_m)) * math.sqrt(1e9 * mat.density_kg_m3 / mat.E1_Pa)
@@ -83,15 +95,20 @@ print(json.dumps({"elements": int(sim.system.n_elements), "fibres": int(geo.n_fi
                   "search_us": c.search_time_s / n_steps * 1e6 if c else 0.0,
                   "force_us": c.force_time_s / n_steps * 1e6 if c else 0.0, "pairs": int(c.n_pairs) if c else 0,
                   "energy_err": e["energy_balance_error"], "ke_ratio": e["kinetic_internal_ratio"],
-                  "strain_reached": case.strain_of_t(sim.t),
+                  "strain_reached": case.strain_of_t(sim.t), "rebuild_s": rebuild_s, "skin_m": skin_m,
+                  "rebuilds_in_window": n_rb0,
+                  # rebuilds to 30 %: the yarn stretches by 0.3 L, so relative to the common
+                  # translation the ends move 0.15 L; a rebuild each time a node moved skin / 2
+                  "rebuilds_30": (0.15 * geo.length_m / (0.5 * skin_m)) if skin_m > 0 else 0.0,
                   "rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}))
 """
 
 
-def measure(length_um: float, steps: int, mu: str, rs: float = 1.0, skin: str = "default") -> dict:
+def measure(length_um: float, steps: int, mu: str, rs: float = 1.0, skin: str = "default", pen: float = 1.0) -> dict:
     """Build the ring-spun yarn of ``length_um`` and time ``steps`` steps in a child process."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    p = subprocess.run([sys.executable, "-c", _CHILD, str(length_um), str(steps), mu, str(rs), skin], cwd=ROOT,
+    p = subprocess.run([sys.executable, "-c", _CHILD, str(length_um), str(steps), mu, str(rs), skin, str(pen)],
+                       cwd=ROOT,
                        env=env, capture_output=True, text=True)
     if p.returncode != 0:
         raise RuntimeError(p.stderr[-3000:])
@@ -109,30 +126,35 @@ def main(argv=None) -> int:
     ap.add_argument("--mu", default="0.3", help="friction coefficient (default 0.3)")
     ap.add_argument("--rotary-inertia-scaling", default="1", help="values to compare, comma-separated (default 1)")
     ap.add_argument("--skin-um", default="default", help="contact Verlet skin values (μm) to compare, or 'default'")
+    ap.add_argument("--penalty-scale", default="1", help="contact penalty_scale values to compare (default 1)")
     args = ap.parse_args(argv)
     lengths = _floats(args.lengths_mm)
     rss = _floats(args.rotary_inertia_scaling)
     skins = [s.strip() for s in args.skin_um.split(",")]
+    pens = _floats(args.penalty_scale)
     print(f"ring-spun phantom, 15 μm elements, 100 mm/min to 30 %, mass scaling 1e9, μ = {args.mu}, restricted, "
           f"serial kernels; {args.steps} steps timed after 20; projected = steps to 30 % × cost per step")
-    head = (f"{'mm':>5} {'fibres':>6} {'elements':>8} {'build_s':>7} {'rot.sc':>6} {'skin':>7} {'dt_s':>9} "
+    head = (f"{'mm':>5} {'fibres':>6} {'elements':>8} {'build_s':>7} {'rot.sc':>6} {'skin':>7} {'pen':>4} {'dt_s':>9} "
             f"{'dt_ax_s':>9} {'dt_beam':>9} {'dt_cont':>9} {'steps30%':>9} {'beams us':>9} {'search us':>9} {'pairs us':>9} {'rest us':>8} "
-            f"{'total us':>9} {'proj min':>8} {'beams min':>9} {'peak MB':>7} {'E err':>8} {'KE/U':>7}")
+            f"{'total us':>9} {'rebuild ms':>10} {'rebuilds':>8} {'proj min':>8} {'beams min':>9} {'peak MB':>7} {'E err':>8} {'KE/U':>7}")
     print(head)
     for L in lengths:
         for rs in rss:
             b = measure(L * 1e3, args.steps, "none", rs)
-            for skin in skins:
-                c = measure(L * 1e3, args.steps, args.mu, rs, skin) if args.mu != "none" else b
+            for skin, pen in [(sk, pe) for sk in skins for pe in pens]:
+                c = measure(L * 1e3, args.steps, args.mu, rs, skin, pen) if args.mu != "none" else b
                 n30 = c["t_end_s"] / c["dt_s"]
                 rest = c["us_step"] - c["search_us"] - c["force_us"]
+                proj_s = n30 * c["us_step"] * 1e-6 + c["rebuilds_30"] * c["rebuild_s"]
                 print(f"{c['length_mm']:>5.2f} {c['fibres']:>6} {c['elements']:>8} {c['t_build_s']:>7.1f} {rs:>6g} "
-                      f"{skin:>7} {c['dt_s']:>9.3g} {c['dt_axial_s']:>9.3g} {c['dt_beam_s']:>9.3g} {c['dt_contact_s']:>9.3g} {n30:>9,.0f} {b['us_step']:>9.0f} "
+                      f"{skin:>7} {pen:>4g} {c['dt_s']:>9.3g} {c['dt_axial_s']:>9.3g} {c['dt_beam_s']:>9.3g} {c['dt_contact_s']:>9.3g} {n30:>9,.0f} {b['us_step']:>9.0f} "
                       f"{c['search_us']:>9.0f} {c['force_us']:>9.0f} {rest:>8.0f} {c['us_step']:>9.0f} "
                       f"{n30 * c['us_step'] * 1e-6 / 60:>8.1f} {b['t_end_s'] / b['dt_s'] * b['us_step'] * 1e-6 / 60:>9.1f} "
                       f"{c['rss_MB']:>7.0f} {c['energy_err']:>8.2e} {c['ke_ratio']:>7.3g}", flush=True)
-    print("rest us = total − contact search − contact pair forces (beams, integration, bookkeeping); "
-          "beams us = the same geometry without contact")
+    print("rest us = total − contact search − contact pair forces (beams, integration, bookkeeping); beams us = "
+          "the same geometry without contact; search us = the per-step skin test (+ rebuilds in the window); "
+          "rebuilds = pair-list rebuilds to 30 % (0.15 L / (skin/2), the stretch's relative end motion), each "
+          "costing 'rebuild ms' (3 forced, timed); proj min = steps30% × total us + rebuilds × rebuild ms")
     return 0
 
 

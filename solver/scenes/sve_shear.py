@@ -164,10 +164,6 @@ class ShearFrame:
         return out
 
     def add_forces(self, t, dt, x, v, f, m) -> None:
-        # work of the previous step's forces over the step just taken: f_{n-1}·(x_n − x_{n-1}),
-        # the leap-frog's own quadrature (exact bookkeeping even for stiff tie springs)
-        if self._f_prev is not None:
-            self._work += float(np.sum(self._f_prev * (x - self._x_prev)))
         fp = np.zeros_like(x)
         beta = self.beta_of_t(t)
         u1, u2 = _frame_axes(beta)
@@ -206,6 +202,11 @@ class ShearFrame:
         if at_o.any():
             fc += float(ft[at_o, :2].sum(axis=0) @ diag)
         f += fp
+        # work over the step just taken, trapezoidal: ½(f_{n-1} + f_n)·(x_n − x_{n-1}), the same as
+        # f_n centred at v_{n-1/2} and v_{n+1/2} (as the beam-beam and wall contacts book it);
+        # exact for a penalty spring on a resting wall, where f_{n-1}·Δx drifts by ½kΣΔx²
+        if self._f_prev is not None:
+            self._work += 0.5 * float(np.sum((self._f_prev + fp) * (x - self._x_prev)))
         self._f_prev = fp
         self._x_prev = np.array(x, np.float64)
         self._elastic = el

@@ -62,3 +62,27 @@ def test_tiny_sve_shear_run_reports_tau_of_the_current_area(tmp_path):
     assert np.any(h["n_contact_nodes"] > 0)
     assert np.nanmax(np.abs(h["energy_balance_error"])) < 0.1  # measured 0.057
     assert np.any(np.abs(h["force_N"][1:]) > 0)
+
+
+def test_contact_free_sve_shear_closes_the_energy_balance(tmp_path):
+    """Walls, end ties and the initial stress book their work exactly (trapezoidal wall work).
+
+    Without beam-beam contact the remaining terms are the frame's penalty walls, the tied fibre
+    ends and the pre-stress; with the frame's work booked as f_{n-1}·Δx the balance was off by
+    6.6e-3 on an 8-radii SVE to 30° (mass scaling 1e8; a drift of ½kΣΔx² per wall spring) and by
+    6.1e-2 in this coarse run (mass scaling 1e10, 10°); booked as ½(f_{n-1} + f_n)·Δx they close
+    to 4e-9 and 1.4e-6.
+    """
+    scene = scene_from_dict({
+        "name": "sve", "geometry": {"element_length_um": 8,
+                                    "sve": {"side_length_radii": 8, "kappa": 1, "replicates": 1, "seed": 2}},
+        "material": {"name": "carbon"},
+        "load": {"kind": "sve-shear", "shear_angle_deg": 10, "velocity_pct_diag_per_ms": 1.0,
+                 "initial_stress_MPa": 40.0, "mass_scaling": 1e10},
+        "output": {"history": ["force", "energy"], "frames": 0, "records": 10, "renders": False}})
+    res = run_scene(scene, tmp_path / "sve")
+    assert res.status == "complete", res.diagnosis
+    h = res.history
+    assert np.max(h["wall_contact_nodes"]) > 0  # the walls do push fibres
+    assert np.max(np.abs(h["frame_elastic_J"])) > 1e-3 * np.max(np.abs(h["external_work_J"]) + h["internal_J"])
+    assert np.nanmax(np.abs(h["energy_balance_error"])) < 1e-4
