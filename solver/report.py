@@ -367,15 +367,20 @@ def write_report(
                 if col not in per:
                     continue
                 vals = per[col] * scale
-                med = np.array([np.nanmedian(vals[rec == r]) for r in recs])
-                mean = np.array([np.nanmean(vals[rec == r]) for r in recs])
-                lo = np.array([np.nanpercentile(vals[rec == r], 10) for r in recs])
-                hi = np.array([np.nanpercentile(vals[rec == r], 90) for r in recs])
+                # records with values (dynamic migration is computed on frames only)
+                has = np.array([np.isfinite(vals[rec == r]).any() for r in recs])
+                if not has.any():
+                    continue
+                rr, ss = recs[has], strain[has]
+                med = np.array([np.nanmedian(vals[rec == r]) for r in rr])
+                mean = np.array([np.nanmean(vals[rec == r]) for r in rr])
+                lo = np.array([np.nanpercentile(vals[rec == r], 10) for r in rr])
+                hi = np.array([np.nanpercentile(vals[rec == r], 90) for r in rr])
                 hline = (scene.material.strength / 1e6, "strength") if (scene is not None and
                                                                           col.startswith("mean_max")) else None
-                images.append((lab, plot_curves(out / fname, [(strain, mean, "mean over fibres"),
-                                                              (strain, med, "median")],
-                                                band=[(strain, lo, hi)], xlabel=strain_label, ylabel=lab,
+                images.append((lab, plot_curves(out / fname, [(ss, mean, "mean over fibres"),
+                                                              (ss, med, "median")],
+                                                band=[(ss, lo, hi)], xlabel=strain_label, ylabel=lab,
                                                 title=f"{lab} (band: 10–90 % of fibres)", hline=hline).name))
 
     dia_path = out / "diameter.csv"

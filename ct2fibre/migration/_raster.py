@@ -15,6 +15,8 @@ import numpy as np
 
 from .._shared.errors import InputError
 from .._shared.types import Yarn
+from ..centreline._kernels import CX as _CX
+from ..centreline._kernels import CY as _CY
 from ._kernels import _paint_discs
 
 __all__ = ["yarn_from_fibres", "fibre_sections"]
@@ -128,29 +130,29 @@ def yarn_from_fibres(
     k, xy, fib = fibre_sections(points_um, start, z)
     r_px = rad[fib] / pix
     pad = float(rad.max()) + 2 * pix
-    if k.size:
-        # pixel centres on multiples of pixel_um, like a scan's grid (col · voxel)
-        x0, y0 = np.floor((xy[:, 0].min() - pad) / pix) * pix, np.floor((xy[:, 1].min() - pad) / pix) * pix
-        nx = int(np.ceil((xy[:, 0].max() + pad - x0) / pix)) + 1
-        ny = int(np.ceil((xy[:, 1].max() + pad - y0) / pix)) + 1
-    else:
-        x0 = y0 = 0.0
-        nx = ny = 1
-    col, row = (xy[:, 0] - x0) / pix, (xy[:, 1] - y0) / pix
     order = np.argsort(k, kind="stable")
-    k, row, col, r_px = k[order], row[order], col[order], r_px[order]
+    k, xy, r_px = k[order], xy[order], r_px[order]
     bounds = np.searchsorted(k, np.arange(0, z.size + slab, slab))
     stats = []
     for j, s0 in enumerate(range(0, z.size, slab)):
         n = min(slab, z.size - s0)
-        m = np.zeros((n, ny, nx), np.uint8)
         a, b = bounds[j], bounds[j + 1]
-        _paint_discs(m, k[a:b] - s0, row[a:b], col[a:b], r_px[a:b])
-        stats.append(slice_statistics(m, quantile=quantile, trim=trim, n_iter=n_iter, min_area_px=min_area_px,
-                                      threads=1))
+        if b > a:
+            # the slab's own box; pixel centres on multiples of pixel_um, like a scan's grid (col · voxel)
+            i0 = np.floor((xy[a:b].min(axis=0) - pad) / pix)
+            i1 = np.ceil((xy[a:b].max(axis=0) + pad) / pix)
+        else:
+            i0 = i1 = np.zeros(2)
+        nx, ny = int(i1[0] - i0[0]) + 1, int(i1[1] - i0[1]) + 1
+        m = np.zeros((n, ny, nx), np.uint8)
+        _paint_discs(m, k[a:b] - s0, xy[a:b, 1] / pix - i0[1], xy[a:b, 0] / pix - i0[0], r_px[a:b])
+        st = slice_statistics(m, quantile=quantile, trim=trim, n_iter=n_iter, min_area_px=min_area_px, threads=1)
+        st[:, _CY] += i0[1]
+        st[:, _CX] += i0[0]
+        stats.append(st)
     st = np.concatenate(stats) if stats else np.empty((0, 5))
     y = yarn_from_statistics(st, voxel_um=pix, radius="quantile", min_area_fraction=min_area_fraction)
-    yarn = Yarn(z.copy(), y.x_um + x0, y.y_um + y0, y.radius_um, y.valid, dict(y.attrs))
+    yarn = Yarn(z.copy(), y.x_um, y.y_um, y.radius_um, y.valid, dict(y.attrs))
     if smooth_um:
         yarn = smooth_yarn(yarn, smooth_um)
     return yarn

@@ -62,7 +62,9 @@ class LoadCase:
     history_row : callable
         ``history_row() -> dict`` at the current state.
     per_fibre_columns, per_fibre_rows
-        Columns and callable for ``per_fibre.csv`` (None: not requested).
+        Columns and callable for ``per_fibre.csv`` (None: not requested);
+        ``per_fibre_rows(at_frame)`` is told whether the record is also a frame (costly
+        per-fibre outputs such as dynamic migration are computed on frames only).
     diameter_columns, diameter_rows
         Columns and callable for ``diameter.csv`` (None: not requested).
     frame : callable
@@ -84,7 +86,7 @@ class LoadCase:
     frame: Callable[[], dict]
     summary: Callable[[dict], dict]
     per_fibre_columns: list[str] | None = None
-    per_fibre_rows: Callable[[], dict] | None = None
+    per_fibre_rows: Callable[[bool], dict] | None = None
     diameter_columns: list[str] | None = None
     diameter_rows: Callable[[], dict] | None = None
     strain_label: str = "strain"
@@ -290,7 +292,7 @@ def run_case(
             row = case.history_row()
             hist.append(row)
             if per is not None:
-                rows = case.per_fibre_rows()
+                rows = case.per_fibre_rows(k in frame_set)
                 per.append_block({"record": k, "time_s": sim.t, "strain": row["strain"], **rows})
             if dia is not None:
                 rows = case.diameter_rows()

@@ -18,7 +18,8 @@ Outputs (only what ``[output]`` names is computed):
 - ``per_fibre.csv`` (one row per fibre and record): mean and max of the element maximum
   principal stress; mean friction and normal force per contact node (the study's definition:
   the fibre's total over its nodes with normal force > 0, divided by their number); Hearle's
-  migration parameters on the current shape (dynamic migration).
+  migration parameters on the current shape (dynamic migration), on frame records only (NaN
+  on the others).
 - ``diameter.csv``: yarn diameter in ``[output] diameter_bins`` slices along the axis.
 """
 
@@ -37,6 +38,9 @@ from ._geometry import BeamGeometry, scene_geometry
 __all__ = ["build", "build_tension", "yarn_diameter_profile"]
 
 logger = logging.getLogger(__name__)
+
+#: Per-fibre columns of dynamic migration (the migration CSV's Hearle parameters).
+_MIGRATION_COLUMNS = ("mean_fibre_position", "rms_deviation", "migration_intensity_per_mm", "migration_factor_per_mm")
 
 #: Strains the report renders (those up to the scene's strain).
 RENDER_STRAINS = (0.0, 0.1, 0.2, 0.3)
@@ -215,9 +219,9 @@ def build_tension(scene: Scene, geo: BeamGeometry | None = None) -> LoadCase:
         if want_normal:
             fcols += ["mean_normal_force_N"]
         if want_mig:
-            fcols += ["mean_fibre_position", "rms_deviation", "migration_intensity_per_mm", "migration_factor_per_mm"]
+            fcols += list(_MIGRATION_COLUMNS)
 
-    def per_fibre_rows() -> dict:
+    def per_fibre_rows(at_frame: bool = True) -> dict:
         rows: dict = {"fibre_id": geo.fibre_ids}
         if want_stress:
             s = sim.element_results()["max_principal_stress_Pa"]
@@ -235,8 +239,9 @@ def build_tension(scene: Scene, geo: BeamGeometry | None = None) -> LoadCase:
                 if want_normal:
                     rows["mean_normal_force_N"] = np.where(
                         n > 0, np.bincount(node_fibre[inc], weights=nf[inc], minlength=F) / np.maximum(n, 1), 0.0)
-        if want_mig:
-            rows.update(_dynamic_migration(mig_fn, sim.x, geo, axis, mig_opts))
+        if want_mig:  # on frames only: it paints the yarn into slices (≈ 1 min per frame at study scale)
+            rows.update(_dynamic_migration(mig_fn, sim.x, geo, axis, mig_opts) if at_frame else
+                        {c: np.full(F, np.nan) for c in _MIGRATION_COLUMNS})
         return rows
 
     dcols = ["record", "time_s", "strain", "z_um", "diameter_um", "n_nodes"] if "diameter" in out.history else None

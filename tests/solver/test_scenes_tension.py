@@ -181,6 +181,9 @@ def test_yarn_outputs_per_fibre_migration_diameter_frames(tmp_path):
     assert all(float(r["mean_max_principal_stress_Pa"]) > 0 for r in last)
     assert any(float(r["mean_normal_force_N"]) > 0 for r in last)
     assert all(np.isfinite(float(r["migration_factor_per_mm"])) for r in last)
+    # dynamic migration on the frame records only (first and last here), NaN in between
+    with_k = {r["record"] for r in rows if np.isfinite(float(r["migration_factor_per_mm"]))}
+    assert with_k == {"0", "4"}
     # the centre fibre sits on the axis: it has the smallest mean position Ȳ
     y = [float(r["mean_fibre_position"]) for r in last]
     assert int(np.argmin(y)) == 0
