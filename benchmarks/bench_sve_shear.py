@@ -34,7 +34,7 @@ def run(side: float, replicates: int, workers: int, *, mu: float, v: float, sigm
         "material": {"name": "carbon"}, "contact": {"friction": mu},
         "load": {"kind": "sve-shear", "shear_angle_deg": 30, "velocity_pct_diag_per_ms": v,
                  "initial_stress_MPa": sigma0, "mass_scaling": mass_scaling},
-        "output": {"history": ["force", "contact"], "frames": 0, "records": 60, "renders": False},
+        "output": {"history": ["force", "contact", "energy"], "frames": 0, "records": 60, "renders": False},
         "solver": {"energy_tolerance": energy_tolerance, "threads": "serial"},
     }
     t = time.perf_counter()
@@ -44,7 +44,12 @@ def run(side: float, replicates: int, workers: int, *, mu: float, v: float, sigm
     x, mean, _, _ = average_curves([(r.history["shear_angle_rad"], r.history["shear_stress_Pa"]) for r in ok])
     thirds = [float(np.mean(mean[i])) / 1e3 for i in np.array_split(np.arange(len(x)), 3)]
     steps = sum(int(r.summary.get("n_steps", 0)) for r in res.runs)
-    return {"status": res.status, "thirds_kPa": thirds, "wall_s": wall, "steps": steps,
+    err = max(float(np.nanmax(r.history["energy_balance_error"])) for r in ok)
+    # kinetic / internal energy once the shear is under way (past the first tenth of the records)
+    ke = max(float(np.nanmax(np.asarray(r.history["kinetic_J"])[len(r.history["kinetic_J"]) // 10:]
+                             / np.maximum(np.asarray(r.history["internal_J"])[len(r.history["kinetic_J"]) // 10:],
+                                          1e-300))) for r in ok)
+    return {"status": res.status, "thirds_kPa": thirds, "wall_s": wall, "steps": steps, "energy_err": err, "ke_u": ke,
             "complete": sum(r.status == "complete" for r in res.runs), "n": len(res.runs)}
 
 
@@ -54,9 +59,9 @@ def main(argv=None) -> int:
     ap.add_argument("--replicates", type=int, default=3)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--mass-scaling", type=float, default=1e7)
-    ap.add_argument("--energy-tolerance", type=float, default=10.0,
-                    help="relaxed: with contact the contact provider's dissipation bookkeeping drifts (see the "
-                         "scenes report); without contact the SVE's balance stays below 1e-3")
+    ap.add_argument("--energy-tolerance", type=float, default=0.05,
+                    help="energy-balance tolerance (default 0.05, the solver's; measured < 1 %% on the "
+                         "standard 50-radii SVE to 30°)")
     ap.add_argument("--cases", default="standard,mu0.16,mu0.38,v10,s0")
     args = ap.parse_args(argv)
     all_cases = {"standard": ("standard (μ 0.24, v 1, σ0 40)", 0.24, 1.0, 40.0), "mu0.16": ("μ 0.16", 0.16, 1.0, 40.0),
@@ -66,14 +71,15 @@ def main(argv=None) -> int:
     print(f"sve-shear, a = {args.side:g} mean radii, κ = 2, to 30°, carbon, mass scaling {args.mass_scaling:g}, "
           f"energy tolerance {args.energy_tolerance:g}, {args.replicates} replicates averaged "
           "(τ in kPa by third of the shear angle range)")
-    print(f"{'case':<30} {'τ 1st':>9} {'τ 2nd':>9} {'τ 3rd':>9} {'runs ok':>7} {'steps':>7} {'wall_s':>7}")
+    print(f"{'case':<30} {'τ 1st':>9} {'τ 2nd':>9} {'τ 3rd':>9} {'runs ok':>7} {'steps':>7} {'wall_s':>7} "
+          f"{'max E err':>9} {'max KE/U':>8}")
     with tempfile.TemporaryDirectory() as tmp:
         for k, (name, mu, v, s0) in enumerate(cases):
             r = run(args.side, args.replicates, args.workers, mu=mu, v=v, sigma0=s0, out=Path(tmp) / f"c{k}",
                     mass_scaling=args.mass_scaling, energy_tolerance=args.energy_tolerance)
             t1, t2, t3 = r["thirds_kPa"]
             print(f"{name:<30} {t1:>9.3g} {t2:>9.3g} {t3:>9.3g} {r['complete']:>3}/{r['n']:<3} {r['steps']:>7} "
-                  f"{r['wall_s']:>7.1f}", flush=True)
+                  f"{r['wall_s']:>7.1f} {r['energy_err']:>9.2e} {r['ke_u']:>8.3g}", flush=True)
     return 0
 
 

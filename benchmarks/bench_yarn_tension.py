@@ -7,6 +7,8 @@ The model is the real one: the ``ring-spun`` phantom preset (the study's yarn: 2
 model, timed), then ``--steps`` steps are run after a short warm-up, in a child process each
 (peak memory = its RSS):
 
+- costs are the child's CPU time (``time.process_time``: on a shared, overloaded machine the
+  wall time is mostly waiting), split by the contact timers' share of the wall time;
 - with contact: total cost per step, split into the contact search (the per-step skin test),
   the contact pair forces, and the rest (beams, time integration, bookkeeping); pair-list
   rebuilds are rare in the first steps, so three are forced and timed and their number to 30 %
@@ -68,21 +70,22 @@ t_build = time.perf_counter() - t0
 c = sim.providers[0] if sim.providers else None
 warm = 20
 sim.step(warm)
+n_rb_warm = int(c.n_rebuilds) if c is not None else 0
 if c is not None:
     c.search_time_s = c.force_time_s = 0.0
-t = time.perf_counter()
+t, tc = time.perf_counter(), time.process_time()
 sim.step(n_steps)
-w = time.perf_counter() - t
+w, wc = time.perf_counter() - t, time.process_time() - tc
 e = sim.energies()
 # a pair-list rebuild (the broad phase) rarely happens in the first steps; time three forced ones
 rebuild_s, skin_m, n_rb0 = 0.0, 0.0, 0
 if c is not None:
     skin_m = float(c._skin)
-    n_rb0 = int(c.n_rebuilds)
-    t = time.perf_counter()
+    n_rb0 = int(c.n_rebuilds) - n_rb_warm
+    t = time.process_time()
     for _ in range(3):
         c._rebuild(np.array(sim.x))
-    rebuild_s = (time.perf_counter() - t) / 3
+    rebuild_s = (time.process_time() - t) / 3
 ms = sim.mass_scaling if hasattr(sim, "mass_scaling") else 1e9
 mat = sim.system.material
 dt_ax = float(np.min(sim.system.rest_length_m)) * math.sqrt(1e9 * mat.density_kg_m3 / mat.E1_Pa)
@@ -91,9 +94,10 @@ dt_contact = float(c.stable_dt()) if c is not None else math.inf
 print(json.dumps({"elements": int(sim.system.n_elements), "fibres": int(geo.n_fibres), "length_mm": geo.length_m * 1e3,
                   "t_geometry_s": t_geo, "t_build_s": t_build, "steps": n_steps, "dt_s": sim.dt, "dt_axial_s": dt_ax * sim.dt_safety,
                   "dt_beam_s": dt_beam * sim.dt_safety, "dt_contact_s": dt_contact * sim.dt_safety,
-                  "t_end_s": case.t_end_s, "us_step": w / n_steps * 1e6,
-                  "search_us": c.search_time_s / n_steps * 1e6 if c else 0.0,
-                  "force_us": c.force_time_s / n_steps * 1e6 if c else 0.0, "pairs": int(c.n_pairs) if c else 0,
+                  "t_end_s": case.t_end_s, "wall_us_step": w / n_steps * 1e6, "us_step": wc / n_steps * 1e6,
+                  "wall_fraction_search": (c.search_time_s / w) if c else 0.0,
+                  "wall_fraction_force": (c.force_time_s / w) if c else 0.0,
+                  "pairs": int(c.n_pairs) if c else 0,
                   "energy_err": e["energy_balance_error"], "ke_ratio": e["kinetic_internal_ratio"],
                   "strain_reached": case.strain_of_t(sim.t), "rebuild_s": rebuild_s, "skin_m": skin_m,
                   "rebuilds_in_window": n_rb0,
@@ -112,7 +116,12 @@ def measure(length_um: float, steps: int, mu: str, rs: float = 1.0, skin: str = 
                        env=env, capture_output=True, text=True)
     if p.returncode != 0:
         raise RuntimeError(p.stderr[-3000:])
-    return json.loads(p.stdout.strip().splitlines()[-1])
+    r = json.loads(p.stdout.strip().splitlines()[-1])
+    # CPU time of the child (robust on a shared machine); the contact's own timers are wall
+    # clock, so their share of the window's wall time splits the CPU time
+    r["search_us"] = r["us_step"] * r["wall_fraction_search"]
+    r["force_us"] = r["us_step"] * r["wall_fraction_force"]
+    return r
 
 
 def _floats(s: str) -> list[float]:
@@ -133,10 +142,11 @@ def main(argv=None) -> int:
     skins = [s.strip() for s in args.skin_um.split(",")]
     pens = _floats(args.penalty_scale)
     print(f"ring-spun phantom, 15 μm elements, 100 mm/min to 30 %, mass scaling 1e9, μ = {args.mu}, restricted, "
-          f"serial kernels; {args.steps} steps timed after 20; projected = steps to 30 % × cost per step")
+          f"serial kernels; {args.steps} steps timed after 20 (CPU time of the process, 'us' = μs per step); "
+          "projected = steps to 30 % × cost per step + rebuilds")
     head = (f"{'mm':>5} {'fibres':>6} {'elements':>8} {'build_s':>7} {'rot.sc':>6} {'skin':>7} {'pen':>4} {'dt_s':>9} "
             f"{'dt_ax_s':>9} {'dt_beam':>9} {'dt_cont':>9} {'steps30%':>9} {'beams us':>9} {'search us':>9} {'pairs us':>9} {'rest us':>8} "
-            f"{'total us':>9} {'rebuild ms':>10} {'rebuilds':>8} {'proj min':>8} {'beams min':>9} {'peak MB':>7} {'E err':>8} {'KE/U':>7}")
+            f"{'total us':>9} {'rebuild ms':>10} {'rebuilds':>8} {'proj min':>8} {'beams min':>9} {'peak MB':>7} {'E err':>8} {'KE/U':>7} {'wall/cpu':>6}")
     print(head)
     for L in lengths:
         for rs in rss:
@@ -144,13 +154,20 @@ def main(argv=None) -> int:
             for skin, pen in [(sk, pe) for sk in skins for pe in pens]:
                 c = measure(L * 1e3, args.steps, args.mu, rs, skin, pen) if args.mu != "none" else b
                 n30 = c["t_end_s"] / c["dt_s"]
-                rest = c["us_step"] - c["search_us"] - c["force_us"]
-                proj_s = n30 * c["us_step"] * 1e-6 + c["rebuilds_30"] * c["rebuild_s"]
+                # the window's rebuilds (if any) are counted with the projected ones, not per step
+                win_rb_us = c["rebuilds_in_window"] * c["rebuild_s"] * 1e6 / c["steps"]
+                search = max(c["search_us"] - win_rb_us, 0.0)
+                per_step = c["us_step"] - (c["search_us"] - search)
+                rest = per_step - search - c["force_us"]
+                proj_s = n30 * per_step * 1e-6 + c["rebuilds_30"] * c["rebuild_s"]
+                beams_min = b["t_end_s"] / b["dt_s"] * b["us_step"] * 1e-6 / 60
                 print(f"{c['length_mm']:>5.2f} {c['fibres']:>6} {c['elements']:>8} {c['t_build_s']:>7.1f} {rs:>6g} "
-                      f"{skin:>7} {pen:>4g} {c['dt_s']:>9.3g} {c['dt_axial_s']:>9.3g} {c['dt_beam_s']:>9.3g} {c['dt_contact_s']:>9.3g} {n30:>9,.0f} {b['us_step']:>9.0f} "
-                      f"{c['search_us']:>9.0f} {c['force_us']:>9.0f} {rest:>8.0f} {c['us_step']:>9.0f} "
-                      f"{n30 * c['us_step'] * 1e-6 / 60:>8.1f} {b['t_end_s'] / b['dt_s'] * b['us_step'] * 1e-6 / 60:>9.1f} "
-                      f"{c['rss_MB']:>7.0f} {c['energy_err']:>8.2e} {c['ke_ratio']:>7.3g}", flush=True)
+                      f"{skin:>7} {pen:>4g} {c['dt_s']:>9.3g} {c['dt_axial_s']:>9.3g} {c['dt_beam_s']:>9.3g} "
+                      f"{c['dt_contact_s']:>9.3g} {n30:>9,.0f} {b['us_step']:>9.0f} {search:>9.0f} "
+                      f"{c['force_us']:>9.0f} {rest:>8.0f} {per_step:>9.0f} {c['rebuild_s'] * 1e3:>10.1f} "
+                      f"{c['rebuilds_30']:>8.0f} {proj_s / 60:>8.1f} {beams_min:>9.1f} {c['rss_MB']:>7.0f} "
+                      f"{c['energy_err']:>8.2e} {c['ke_ratio']:>7.3g} "
+                      f"{c['wall_us_step'] / max(c['us_step'], 1e-9):>6.2f}", flush=True)
     print("rest us = total − contact search − contact pair forces (beams, integration, bookkeeping); beams us = "
           "the same geometry without contact; search us = the per-step skin test (+ rebuilds in the window); "
           "rebuilds = pair-list rebuilds to 30 % (0.15 L / (skin/2), the stretch's relative end motion), each "
