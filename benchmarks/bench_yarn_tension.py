@@ -12,7 +12,8 @@ model, timed), then ``--steps`` steps are run after a short warm-up, in a child 
 - with contact: total cost per step, split into the contact search (the per-step skin test),
   the contact pair forces, and the rest (beams, time integration, bookkeeping); pair-list
   rebuilds are rare in the first steps, so three are forced and timed and their number to 30 %
-  is estimated from the stretch (0.15 L of relative end motion / half the skin);
+  is 0.335 L / (skin / 2), counted on complete 1 mm runs (134 rebuilds at the default 5 μm
+  skin, 67 at 10 μm);
 - beams only (same geometry, no ``[contact]``): the beam and integrator cost on its own;
 - the stable step dt, with the limits behind it (all times the safety factor): the axial one
   of the shortest element (L·√(ρ·ms/E)), the beams' (axial, bending, torsion, shear–rotation)
@@ -44,6 +45,7 @@ ROOT = Path(__file__).resolve().parents[1]
 _CHILD = r"""
 import json, math, sys, time, resource
 import numpy as np
+REBUILD_TRAVEL = 0.335
 from solver.scene import scene_from_dict
 from solver.scenes.yarn_tension import build_tension
 from solver.scenes._geometry import scene_geometry
@@ -55,7 +57,7 @@ d = {"name": "bench", "geometry": {"element_length_um": 15,
      "load": {"kind": "yarn-tension", "end_rotation": "restricted", "strain": 0.3, "rate_mm_per_min": 100,
               "mass_scaling": 1e9},
      "output": {"history": ["force", "energy"], "frames": 0, "records": 100, "renders": False},
-     "solver": {"threads": "serial", "check_every": 50, "rotary_inertia_scaling": rs}}
+     "solver": {"threads": sys.argv[7], "check_every": 50, "rotary_inertia_scaling": rs}}
 if mu != "none":
     d["contact"] = {"friction": float(mu), "penalty_scale": pen}
     if skin != "default":
@@ -101,17 +103,21 @@ print(json.dumps({"elements": int(sim.system.n_elements), "fibres": int(geo.n_fi
                   "energy_err": e["energy_balance_error"], "ke_ratio": e["kinetic_internal_ratio"],
                   "strain_reached": case.strain_of_t(sim.t), "rebuild_s": rebuild_s, "skin_m": skin_m,
                   "rebuilds_in_window": n_rb0,
-                  # rebuilds to 30 %: the yarn stretches by 0.3 L, so relative to the common
-                  # translation the ends move 0.15 L; a rebuild each time a node moved skin / 2
-                  "rebuilds_30": (0.15 * geo.length_m / (0.5 * skin_m)) if skin_m > 0 else 0.0,
+                  # rebuilds to 30 %: one each time a node moved skin / 2 relative to the common
+                  # translation; counted on complete 1 mm runs to 30 %: 134 at skin 5 μm, 67 at
+                  # 10 μm, i.e. 0.335 L / (skin / 2) (the stretch's 0.15 L at the ends, plus the
+                  # yarn's contraction and twist)
+                  "rebuilds_30": (REBUILD_TRAVEL * geo.length_m / (0.5 * skin_m)) if skin_m > 0 else 0.0,
                   "rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}))
 """
 
 
-def measure(length_um: float, steps: int, mu: str, rs: float = 1.0, skin: str = "default", pen: float = 1.0) -> dict:
+def measure(length_um: float, steps: int, mu: str, rs: float = 1.0, skin: str = "default", pen: float = 1.0,
+            threads: str = "serial") -> dict:
     """Build the ring-spun yarn of ``length_um`` and time ``steps`` steps in a child process."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    p = subprocess.run([sys.executable, "-c", _CHILD, str(length_um), str(steps), mu, str(rs), skin, str(pen)],
+    p = subprocess.run([sys.executable, "-c", _CHILD, str(length_um), str(steps), mu, str(rs), skin, str(pen),
+                        threads],
                        cwd=ROOT,
                        env=env, capture_output=True, text=True)
     if p.returncode != 0:
@@ -136,23 +142,25 @@ def main(argv=None) -> int:
     ap.add_argument("--rotary-inertia-scaling", default="1", help="values to compare, comma-separated (default 1)")
     ap.add_argument("--skin-um", default="default", help="contact Verlet skin values (μm) to compare, or 'default'")
     ap.add_argument("--penalty-scale", default="1", help="contact penalty_scale values to compare (default 1)")
+    ap.add_argument("--threads", default="serial", choices=("serial", "parallel"),
+                    help="numba kernels (default serial; with parallel read the wall-time projection)")
     args = ap.parse_args(argv)
     lengths = _floats(args.lengths_mm)
     rss = _floats(args.rotary_inertia_scaling)
     skins = [s.strip() for s in args.skin_um.split(",")]
     pens = _floats(args.penalty_scale)
     print(f"ring-spun phantom, 15 μm elements, 100 mm/min to 30 %, mass scaling 1e9, μ = {args.mu}, restricted, "
-          f"serial kernels; {args.steps} steps timed after 20 (CPU time of the process, 'us' = μs per step); "
+          f"{args.threads} kernels; {args.steps} steps timed after 20 (CPU time of the process, 'us' = μs per step); "
           "projected = steps to 30 % × cost per step + rebuilds")
     head = (f"{'mm':>5} {'fibres':>6} {'elements':>8} {'build_s':>7} {'rot.sc':>6} {'skin':>7} {'pen':>4} {'dt_s':>9} "
             f"{'dt_ax_s':>9} {'dt_beam':>9} {'dt_cont':>9} {'steps30%':>9} {'beams us':>9} {'search us':>9} {'pairs us':>9} {'rest us':>8} "
-            f"{'total us':>9} {'rebuild ms':>10} {'rebuilds':>8} {'proj min':>8} {'beams min':>9} {'peak MB':>7} {'E err':>8} {'KE/U':>7} {'wall/cpu':>6}")
+            f"{'total us':>9} {'rebuild ms':>10} {'rebuilds':>8} {'proj min':>8} {'beams min':>9} {'peak MB':>7} {'E err':>8} {'KE/U':>7} {'wall/cpu':>6} {'wall min':>9}")
     print(head)
     for L in lengths:
         for rs in rss:
-            b = measure(L * 1e3, args.steps, "none", rs)
+            b = measure(L * 1e3, args.steps, "none", rs, threads=args.threads)
             for skin, pen in [(sk, pe) for sk in skins for pe in pens]:
-                c = measure(L * 1e3, args.steps, args.mu, rs, skin, pen) if args.mu != "none" else b
+                c = measure(L * 1e3, args.steps, args.mu, rs, skin, pen, args.threads) if args.mu != "none" else b
                 n30 = c["t_end_s"] / c["dt_s"]
                 # the window's rebuilds (if any) are counted with the projected ones, not per step
                 win_rb_us = c["rebuilds_in_window"] * c["rebuild_s"] * 1e6 / c["steps"]
@@ -167,10 +175,11 @@ def main(argv=None) -> int:
                       f"{c['force_us']:>9.0f} {rest:>8.0f} {per_step:>9.0f} {c['rebuild_s'] * 1e3:>10.1f} "
                       f"{c['rebuilds_30']:>8.0f} {proj_s / 60:>8.1f} {beams_min:>9.1f} {c['rss_MB']:>7.0f} "
                       f"{c['energy_err']:>8.2e} {c['ke_ratio']:>7.3g} "
-                      f"{c['wall_us_step'] / max(c['us_step'], 1e-9):>6.2f}", flush=True)
+                      f"{c['wall_us_step'] / max(c['us_step'], 1e-9):>6.2f} "
+                      f"{(n30 * c['wall_us_step'] * 1e-6 + c['rebuilds_30'] * c['rebuild_s']) / 60:>9.1f}", flush=True)
     print("rest us = total − contact search − contact pair forces (beams, integration, bookkeeping); beams us = "
           "the same geometry without contact; search us = the per-step skin test (+ rebuilds in the window); "
-          "rebuilds = pair-list rebuilds to 30 % (0.15 L / (skin/2), the stretch's relative end motion), each "
+          "rebuilds = pair-list rebuilds to 30 % (0.335 L / (skin/2), counted on complete 1 mm runs), each "
           "costing 'rebuild ms' (3 forced, timed); proj min = steps30% × total us + rebuilds × rebuild ms")
     return 0
 
