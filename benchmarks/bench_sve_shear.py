@@ -7,6 +7,13 @@ volume content); higher friction gives higher τ; a higher shear velocity gives 
 averaged by the sve-shear sweep on a dask LocalCluster) for the standard set and for μ and v
 variations, and prints the mean τ by third of the range, with wall times.
 
+Measured 2026-12-15 (``--side 30 --replicates 2 --cases standard,mu0.38,v10 --mass-scaling 1e8``,
+52 s): standard 2/2 runs complete (max energy error 2.1 %), μ 0.38 and v 10 %/ms 1/2 each: one μ 0.38
+replicate stops on the energy balance (5.1 %, beam-beam contact bookkeeping: contact-free SVEs close
+to 4e-9), one v 10 replicate on the integrator's kinetic-energy run-away check, which counts only
+reference-point work as supplied energy, not the shear frame's wall work. At mass scaling 1e7 the
+same check stops replicates in the pre-stress phase. KE/U reaches 6-21: these SVEs are dynamic.
+
 Usage::
 
     nice python benchmarks/bench_sve_shear.py [--side 15] [--replicates 3] [--workers 2] [--mass-scaling 1e7]

@@ -24,6 +24,15 @@ model, timed), then ``--steps`` steps are run after a short warm-up, in a child 
 ``--rotary-inertia-scaling``, ``--skin-um`` (contact Verlet skin) and ``--penalty-scale`` are the
 scene-level levers; pass several values to compare them in one run (interleaved, same load).
 
+Measured 2026-12-15 (load ≈ 2, CPU time = wall at 15 mm): 15 mm, 381 fibre pieces, 288,123
+elements, peak 1.18 GB; dt 1.02e-4 s set by the contact penalty (beams 1.55e-4 s, axial-limited,
+so rotary-inertia scaling cannot help); 26,553 steps to 30 %; 131 ms per step (pair forces 94,
+beams and the rest 33, skin test 4.5) and ≈ 2,000 pair-list rebuilds of 2.0 s: projected 126 min
+(beams alone 9.6 min). Skin 2.5 / 3.5 / 5 / 10 / 20 μm at 3 mm: the default 5 μm is the cheapest;
+penalty_scale 0.4 (beam-limited dt) went unstable after 850 steps on the 1 mm yarn; parallel
+kernels gave no gain on the shared machine. On the complete 1 mm run the projection
+underestimates by ≈ 1.4× (the pair count grows as the yarn compacts).
+
 Usage::
 
     nice python benchmarks/bench_yarn_tension.py                      # 1, 3 and 15 mm, 200 steps
