@@ -240,7 +240,7 @@ def build_tension(scene: Scene, geo: BeamGeometry | None = None) -> LoadCase:
                     rows["mean_normal_force_N"] = np.where(
                         n > 0, np.bincount(node_fibre[inc], weights=nf[inc], minlength=F) / np.maximum(n, 1), 0.0)
         if want_mig:  # on frames only: it paints the yarn into slices (≈ 1 min per frame at study scale)
-            rows.update(_dynamic_migration(mig_fn, sim.x, geo, axis, mig_opts) if at_frame else
+            rows.update(_dynamic_migration(mig_fn, sim.x, geo, axis, mig_opts, top_z()) if at_frame else
                         {c: np.full(F, np.nan) for c in _MIGRATION_COLUMNS})
         return rows
 
@@ -312,8 +312,8 @@ def build_tension(scene: Scene, geo: BeamGeometry | None = None) -> LoadCase:
                      yarn_diameter_change_pct=100.0 * (d1 - d0) / d0)
         if want_mig:
             with np.errstate(all="ignore"):
-                k0 = _dynamic_migration(mig_fn, geo.nodes_m, geo, axis, mig_opts)
-                k1 = _dynamic_migration(mig_fn, sim.x, geo, axis, mig_opts)
+                k0 = _dynamic_migration(mig_fn, geo.nodes_m, geo, axis, mig_opts, geo.z_top_m)
+                k1 = _dynamic_migration(mig_fn, sim.x, geo, axis, mig_opts, top_z())
             d["initial_mean_migration_factor_per_mm"] = float(np.nanmean(k0["migration_factor_per_mm"])) \
                 if np.isfinite(k0["migration_factor_per_mm"]).any() else float("nan")
             d["final_mean_migration_factor_per_mm"] = float(np.nanmean(k1["migration_factor_per_mm"])) \
@@ -331,7 +331,7 @@ def build_tension(scene: Scene, geo: BeamGeometry | None = None) -> LoadCase:
     )
 
 
-def _dynamic_migration(fn, x_m, geo: BeamGeometry, axis, opts: dict) -> dict:
+def _dynamic_migration(fn, x_m, geo: BeamGeometry, axis, opts: dict, z_top_m: float) -> dict:
     """Hearle's Ȳ, D, I, K of every fibre on the current shape (dynamic migration).
 
     The same code and definitions as the ``ct2fibre migration`` stage on a scan: the node
@@ -340,7 +340,9 @@ def _dynamic_migration(fn, x_m, geo: BeamGeometry, axis, opts: dict) -> dict:
     (:func:`ct2fibre.migration.analyse_migration` with ``step_um``); the yarn centre and radius
     R come from :func:`ct2fibre.migration.yarn_from_fibres`, which paints the fibre sections
     into slices and measures them as ``ct2fibre centreline`` measures a scan (trimmed centroid,
-    radius holding 95 % of the fibre area, optional smoothing along z).
+    radius holding 95 % of the fibre area, optional smoothing along z). The slices span the gauge
+    length between the end faces (``geo.z_bottom_m`` … ``z_top_m`` along the axis), the field of
+    view of a scan of the yarn: nodes pushed past an end face are not observations.
     """
     analyse, yarn_from_fibres, Fibre = fn
     R = _axis_frame(axis)
@@ -350,7 +352,8 @@ def _dynamic_migration(fn, x_m, geo: BeamGeometry, axis, opts: dict) -> dict:
     nan = np.full(geo.n_fibres, np.nan)
     empty = {"mean_fibre_position": nan, "rms_deviation": nan, "migration_intensity_per_mm": nan,
              "migration_factor_per_mm": nan}
-    z_lo, z_hi = float(x_um[:, 2].min()), float(x_um[:, 2].max())
+    z_lo = max(float(x_um[:, 2].min()), geo.z_bottom_m * 1e6)  # axis-frame z = position along the axis
+    z_hi = min(float(x_um[:, 2].max()), z_top_m * 1e6)
     z_planes = np.arange(np.ceil(z_lo / step) * step, z_hi, step)  # slices inside the fibres' span
     if z_planes.size < 2:
         return empty

@@ -71,3 +71,22 @@ def test_solver_frame0_migration_equals_the_stage(tmp_path):
     assert np.all(np.isfinite(k_ref)) and np.all(k_ref > 0.5)  # the fibres do migrate
     np.testing.assert_allclose(got["migration_factor_per_mm"], k_ref, rtol=1e-9)
     np.testing.assert_allclose(got["mean_fibre_position"], ref.mean_fibre_position, rtol=1e-9)
+
+
+def test_nodes_pushed_past_an_end_face_are_not_observations(tmp_path):
+    """Slices span the gauge length only: a fibre end pushed 3 μm below the bottom face (as a free
+    end does under load) must not create one-fibre "yarn" slices that skew R and the centre."""
+    from solver.scenes.yarn_tension import _dynamic_migration, _migration_fn
+
+    write_fibres_csv(tmp_path / "fibres.csv", _migrating_fibres())
+    sc = scene_from_dict({
+        "name": "mig", "geometry": {"fibres": str(tmp_path / "fibres.csv"), "element_length_um": 15},
+        "load": {"kind": "yarn-tension", "strain": 0.01, "mass_scaling": 1e6},
+        "output": {"history": ["force"], "fibres": ["migration"], "frames": 0, "renders": False}})
+    geo = scene_geometry(sc)
+    opts = {"step_um": 1.0, "pixel_um": 1.0, "smooth_um": 5.0}
+    k0 = _dynamic_migration(_migration_fn(), geo.nodes_m, geo, geo.axis, opts, geo.z_top_m)["migration_factor_per_mm"]
+    x = geo.nodes_m.copy()
+    x[geo.fibre_node_start[0], 2] -= 3e-6  # first node of fibre 1, below the bottom face
+    k1 = _dynamic_migration(_migration_fn(), x, geo, geo.axis, opts, geo.z_top_m)["migration_factor_per_mm"]
+    np.testing.assert_allclose(k1[1:], k0[1:], rtol=0.02)
