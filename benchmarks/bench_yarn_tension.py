@@ -28,10 +28,10 @@ Measured 2026-12-15 (load ≈ 2, CPU time = wall at 15 mm): 15 mm, 381 fibre pie
 elements, peak 1.18 GB; dt 1.02e-4 s set by the contact penalty (beams 1.55e-4 s, axial-limited,
 so rotary-inertia scaling cannot help); 26,553 steps to 30 %; 131 ms per step (pair forces 94,
 beams and the rest 33, skin test 4.5) and ≈ 2,000 pair-list rebuilds of 2.0 s: projected 126 min
-(beams alone 9.6 min). Skin 2.5 / 3.5 / 5 / 10 / 20 μm at 3 mm: the default 5 μm is the cheapest;
-penalty_scale 0.4 (beam-limited dt) went unstable after 850 steps on the 1 mm yarn; parallel
-kernels gave no gain on the shared machine. On the complete 1 mm run the projection
-underestimates by ≈ 1.4× (the pair count grows as the yarn compacts).
+(beams alone 9.6 min). Skin 2.5 / 5 / 10 μm at 3 mm: 6.5 / 4.8 / 6.7 min, the default 5 μm is
+the cheapest; penalty_scale 0.4 (beam-limited dt) went unstable after 850 steps on the 1 mm
+yarn; parallel kernels gave no gain on the shared machine. Check of the projection: the complete
+1 mm run to 30 % took 1,779 steps, 134 rebuilds and 44.6 s CPU (0.74 min); projected 0.7 min.
 
 Usage::
 
