@@ -9,7 +9,8 @@ phantom's truth; run time wall clock and CPU; throughput in MVoxel/s):
      (motion prediction) and ``fibretracker`` (PyPI, if installed);
   C. accuracy against noise (SNR sweep) on the tiny phantom;
   D. accuracy against voxel size (fibre diameter 4-14 px);
-  E. run time and peak memory against volume size (linear cost), streamed in slabs.
+  E. run time and peak memory against volume size (linear cost), streamed in slabs;
+  F. free fibre ends on a staple-heavy ring-spun crop (300 μm staples: ~300 free ends).
 
 Run from the repository root (keep it short on a shared machine)::
 
@@ -108,13 +109,16 @@ def _fibretracker(ph, min_length_um):
     v = ph.volume.astype(np.float32)
     lo, hi = np.percentile(v, [0.5, 99.5])
     v = np.clip((v - lo) / (hi - lo), 0, 1)
-    r_px = 5.0 / ph.voxel_um
+    r_px = 5.0 / ph.voxel_um  # fibre radius in voxels (both phantoms: 10 μm fibres)
     import contextlib
     import io
 
+    # max_jump in voxels between detections in consecutive slices: the integer peak positions jitter by
+    # ±1 voxel on top of the fibres' drift, so it must scale with the radius in voxels (0.6 r); the former
+    # 0.4 r (2 voxels at 0.81 μm) broke ring-spun tracks into pieces (recall 0.705; see docs/track.md)
     with contextlib.redirect_stdout(io.StringIO()):
         tr = ftt.track_fibres(vol=v, std=0.5 * r_px, min_distance=max(1, int(round(r_px))), threshold_abs=0.5,
-                              max_jump=max(1, int(round(0.4 * r_px))), max_skip=3, momentum=0.3,
+                              max_jump=max(2, int(round(0.6 * r_px))), max_skip=5, momentum=0.3,
                               track_min_length=int(min_length_um / ph.voxel_um), smoothtrack_gaussian=True,
                               sigma=3)
     out = []
@@ -198,9 +202,26 @@ def part_e(args):
               f"{2 * mv / cpu:12.2f} {wall / mv:6.3f} {peak:8.0f} {len(res.fibres):6d}", flush=True)
 
 
+def part_f(args):
+    print(f"\nF. free fibre ends (ring-spun crop {args.end_slices} slices x {args.width}^2 px, seed 5, staple "
+          f"length 300 um (cv 0.3) instead of 38 mm; min_length_um 30; truth fibres >= 30 um; found = best "
+          f"track ends within 2 diameters (20 um) of the truth end)")
+    print(f"{'case':<28} {'ends':>5} {'found':>6} {'median um':>9} {'mean um':>8} {'merg':>4} "
+          f"{'recall':>6} {'prec':>6} {'compl':>6} {'wall s':>7}")
+    ph = make_phantom("ring-spun", seed=5, n_slices=args.end_slices, width_px=args.width, height_px=args.width,
+                      staple_length_um=300.0, staple_length_cv=0.3)
+    truth = [f for f in ph.fibres if f.curved_length_um >= 30.0]
+    for name, kw in (("default", {}), ("max_gap_um 6 (old default)", {"max_gap_um": 6.0})):
+        tracks, wall, _ = ours(ph, TrackParams(min_length_um=30.0, **kw))
+        s = score_tracks(tracks, truth, bounds_um=_bounds(ph))
+        print(f"{name:<28} {s.free_ends:5d} {s.free_ends_found:6.3f} {s.free_end_median_um:9.2f} "
+              f"{s.free_end_error_um:8.2f} {s.merges:4d} {s.recall:6.3f} {s.precision:6.3f} "
+              f"{s.completeness:6.3f} {wall:7.2f}", flush=True)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--part", default="ABCDE", help="which tables, e.g. AB (default all)")
+    ap.add_argument("--part", default="ABCDEF", help="which tables, e.g. AB (default all)")
     ap.add_argument("--quick", action="store_true", help="small crops (a few minutes on a loaded machine)")
     ap.add_argument("--slices", type=int, default=300)
     ap.add_argument("--width", type=int, default=300)
@@ -209,6 +230,7 @@ def main(argv=None):
     ap.add_argument("--slab", type=int, default=128, help="core slices per slab in part E")
     ap.add_argument("--repeat", type=int, default=1,
                     help="part B: run each tracker this many times, interleaved; report the minimum wall and CPU")
+    ap.add_argument("--end-slices", type=int, default=240, help="slices of the staple-heavy crop in part F")
     ap.add_argument("--dense", action="store_true", help="include the slow dense-candidate case in A")
     args = ap.parse_args(argv)
     if args.quick:
@@ -217,7 +239,7 @@ def main(argv=None):
           f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (wall times are inflated under load; "
           f"'cpu x2' = throughput if the CPU time were spread over 2 free cores)")
     warm_up()
-    for part, fn in zip("ABCDE", (part_a, part_b, part_c, part_d, part_e)):
+    for part, fn in zip("ABCDEF", (part_a, part_b, part_c, part_d, part_e, part_f)):
         if part in args.part.upper():
             fn(args)
 

@@ -99,7 +99,7 @@ class TrackParams:
     candidates: str = "slice-peaks"
     orientation_search: str = "coarse-to-fine"
     centreline_window_um: float = 20.0
-    max_gap_um: float = 6.0
+    max_gap_um: float = 3.0
 
     def __post_init__(self) -> None:
         for f in fields(self):

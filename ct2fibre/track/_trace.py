@@ -219,6 +219,10 @@ def track_fibres(
             by0, bx0 = 0, 0
         M = eng.maps(sm)  # also for the full hemisphere: the axial candidate filter needs them
         zn, yn, xn, cn, on = _candidates(eng, sm, M, new_lo - d_lo, c_hi - d_lo)
+        # a fibre centre is brighter than half-way between background and fibre: drops the
+        # candidates of the axial filter's fading tail past a fibre end (free ends, staple gaps)
+        bright = _centre_grey(sm, zn, yn, xn) >= 0.5 * (bg_fg[0] + bg_fg[1])
+        zn, yn, xn, cn, on = zn[bright], yn[bright], xn[bright], cn[bright], on[bright]
         # radius at every candidate now, while its grey values are at hand
         rn = _radius_vox(sm, np.column_stack([xn, yn, zn.astype(np.float64)]), on, eng, bg_fg)
         del M, sm, data
@@ -364,6 +368,13 @@ def _candidates(eng: _Engine, sm, M, lo: int, hi: int):
     x = np.clip(x, 0, X - 1)
     c = np.clip(c, 0, 1) * 100.0
     return np.asarray(z, np.int64), y, x, c, dirs
+
+
+def _centre_grey(sm: np.ndarray, z, y, x) -> np.ndarray:
+    """Smoothed grey value at in-slice sub-voxel points (bilinear; slice ``z`` as given)."""
+    if len(z) == 0:
+        return np.zeros(0)
+    return ndimage.map_coordinates(sm, np.vstack([np.asarray(z, np.float64), y, x]), order=1, mode="nearest")
 
 
 def _content_box(sm: np.ndarray, bg_fg, margin: int):

@@ -151,6 +151,33 @@ def test_tiny_phantom_accuracy():
     assert full.precision >= 0.98, full
 
 
+def test_staple_ends_found_and_not_merged():
+    """Many free ends (100 μm staples): lines stop at each end instead of joining the next fibre."""
+    from ct2fibre.phantom import make_phantom
+
+    ph = make_phantom("tiny", seed=2, n_slices=160, staple_length_um=100.0)
+    res = track_fibres(ph.volume, voxel_um=ph.voxel_um, params=TrackParams(min_length_um=20.0))
+    truth = [f for f in ph.fibres if f.curved_length_um >= 20.0]
+    s = score_tracks(res.fibres, truth, bounds_um=((0, 100), (0, 100), (0, 160)))
+    assert s.free_ends >= 30, s
+    assert s.free_ends_found >= 0.9, s  # within 2 diameters
+    assert s.free_end_median_um <= 5.0, s  # the phantom's rounded cap reaches one radius past the end
+    assert s.merges <= 1 and s.recall >= 0.98, s
+
+
+def test_score_counts_fibres_cut_by_a_face():
+    from ct2fibre._shared.types import Fibre
+
+    z = np.linspace(0, 50, 11)
+    inner = Fibre(1, np.column_stack([np.full(11, 30.0), np.full(11, 30.0), z]), radius_um=np.full(11, 5.0))
+    cut = Fibre(2, np.column_stack([np.full(11, 2.0), np.full(11, 30.0), z]), radius_um=np.full(11, 5.0))
+    b = ((0, 60), (0, 60), (0, 50))
+    s = score_tracks([inner], [inner, cut], bounds_um=b)
+    assert s.n_face_cut == 1 and s.face_cut_recall == 0.0 and abs(s.recall - 0.5) < 0.02, s
+    s = score_tracks([inner, cut], [inner, cut], bounds_um=b)
+    assert s.n_face_cut == 1 and s.face_cut_recall == 1.0, s
+
+
 @pytest.mark.parametrize("gap_vox", [7, 2])
 def test_fibre_touching_the_face(gap_vox):
     vol, truth = synthetic_yarn((60, 40, 40), VOX, n_fibres=1, twist_per_mm=0.0, snr=8, seed=0,
