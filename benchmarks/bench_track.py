@@ -10,7 +10,8 @@ phantom's truth; run time wall clock and CPU; throughput in MVoxel/s):
   C. accuracy against noise (SNR sweep) on the tiny phantom;
   D. accuracy against voxel size (fibre diameter 4-14 px);
   E. run time and peak memory against volume size (linear cost), streamed in slabs;
-  F. free fibre ends on a staple-heavy ring-spun crop (300 μm staples: ~300 free ends).
+  F. free fibre ends on a staple-heavy ring-spun crop (300 μm staples: ~300 free ends);
+  G. fibres cut by the x-y faces (a crop narrower than the yarn).
 
 Run from the repository root (keep it short on a shared machine)::
 
@@ -219,9 +220,23 @@ def part_f(args):
               f"{s.completeness:6.3f} {wall:7.2f}", flush=True)
 
 
+def part_g(args):
+    print(f"\nG. fibres cut by the x-y faces (ring-spun crop {args.slices} slices x 200^2 px, seed 1: the faces "
+          f"cut the yarn; cut = truth axis within one radius of a face; face recall over samples with the axis "
+          f"inside and within one radius of the face; outside = truth length with the axis outside the faces, "
+          f"out of scope)")
+    print(f"{'case':<28} {'truth':>5} {'cut':>4} {'face rec':>8} {'outside':>7} {'recall':>6} {'prec':>6} "
+          f"{'RMS vx':>6} {'wall s':>7} {'cpu s':>6}")
+    ph = make_phantom("ring-spun", seed=1, n_slices=args.slices, width_px=200, height_px=200)
+    tracks, wall, cpu = ours(ph, TrackParams(min_length_um=args.min_length))
+    s = score_tracks(tracks, ph.fibres, bounds_um=_bounds(ph))
+    print(f"{'ct2fibre.track':<28} {s.n_truth:5d} {s.n_face_cut:4d} {s.face_cut_recall:8.3f} {s.outside_share:7.3f} "
+          f"{s.recall:6.3f} {s.precision:6.3f} {s.rms_um / ph.voxel_um:6.3f} {wall:7.2f} {cpu:6.2f}", flush=True)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--part", default="ABCDEF", help="which tables, e.g. AB (default all)")
+    ap.add_argument("--part", default="ABCDEFG", help="which tables, e.g. AB (default all)")
     ap.add_argument("--quick", action="store_true", help="small crops (a few minutes on a loaded machine)")
     ap.add_argument("--slices", type=int, default=300)
     ap.add_argument("--width", type=int, default=300)
@@ -239,7 +254,7 @@ def main(argv=None):
           f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (wall times are inflated under load; "
           f"'cpu x2' = throughput if the CPU time were spread over 2 free cores)")
     warm_up()
-    for part, fn in zip("ABCDEF", (part_a, part_b, part_c, part_d, part_e, part_f)):
+    for part, fn in zip("ABCDEFG", (part_a, part_b, part_c, part_d, part_e, part_f, part_g)):
         if part in args.part.upper():
             fn(args)
 

@@ -234,6 +234,8 @@ class _Engine:
         #: kernel spectra for :meth:`maps`, per padded slice size
         self._spec_key = None
         self._spec = None
+        self._face_key = None
+        self._face = None
         self._buffers: dict[str, np.ndarray] = {}
 
     # -- per-slab preparation -------------------------------------------------
@@ -278,8 +280,11 @@ class _Engine:
 
         Correlation by FFT per slice (OpenCV, real packed spectra): two forward
         and three inverse transforms per slice, the kernel spectra computed
-        once; borders reflected (as ``cv2.BORDER_REFLECT``). (Slices in two
-        threads measured slower on the loaded 2-core machine: not done.)
+        once; the slices are zero-padded, and :meth:`face_constants` gives the
+        template sums of the disc clipped to the slice, so that near an x-y
+        face the correlation is that of the template clipped to the volume and
+        renormalised (fibres cut by a face). (Slices in two threads measured
+        slower on the loaded 2-core machine: not done.)
         """
         Z, Y, X = sm.shape
         R = self.kt.shape[0] // 2
@@ -299,7 +304,7 @@ class _Engine:
         b2 = np.zeros((H, W), np.float32)
         ph, pw = Y + 2 * R, X + 2 * R
         for k in range(Z):
-            P = cv2.copyMakeBorder(sm[k], R, R, R, R, cv2.BORDER_REFLECT)
+            P = cv2.copyMakeBorder(sm[k], R, R, R, R, cv2.BORDER_CONSTANT, value=0)
             b1[:ph, :pw] = P
             np.multiply(P, P, out=b2[:ph, :pw])
             f1 = cv2.dft(b1, flags=0, nonzeroRows=ph)
@@ -309,10 +314,26 @@ class _Engine:
                 M[c, k] = r[:Y, :X]
         return M
 
+    def face_constants(self, Y: int, X: int) -> np.ndarray:
+        """(3, Y, X) float32: Σm, Σmt, Σmt²/m of the template disc clipped to a Y × X slice.
+
+        Equal to the whole disc's ``n1, st1, st21`` farther than the disc
+        radius from the x-y faces (cached per slice size).
+        """
+        if self._face_key != (Y, X):
+            with np.errstate(invalid="ignore", divide="ignore"):
+                k2 = np.where(self.km > 0, self.kt.astype(np.float64) ** 2 / np.where(self.km > 0, self.km, 1.0), 0.0)
+            one = np.ones((Y, X), np.float32)
+            G = np.empty((3, Y, X), np.float32)
+            for c, k in enumerate((self.km, self.kt, k2.astype(np.float32))):
+                G[c] = cv2.filter2D(one, cv2.CV_32F, k, borderType=cv2.BORDER_CONSTANT)
+            self._face, self._face_key = G, (Y, X)
+        return self._face
+
     def axial_map(self, M: np.ndarray) -> np.ndarray:
         """Correlation (−1..1) of the short z-aligned cylinder (``w0`` slices) at every voxel."""
         out = self._buffer("axial", M.shape[1:])
-        K._axial_corr(M, self.w0, self.n1, self.st1, self.st21, out)
+        K._axial_corr(M, self.face_constants(*M.shape[2:]), self.w0, out)
         return out
 
     def peaks(self, C: np.ndarray, z_lo: int, z_hi: int, thresh: float):
@@ -356,7 +377,7 @@ class _Engine:
         else:
             tx = np.zeros(n)
             ty = np.zeros(n)
-            K._corr_sheared(M, z, y, x, self.tx, self.ty, self.kk, self.kstep, o.coarse, o.nb_start,
+            K._corr_sheared(M, self.face_constants(*M.shape[2:]), self.kt.shape[0] // 2, z, y, x, self.tx, self.ty, self.kk, self.kstep, o.coarse, o.nb_start,
                             o.nb_idx, self.n1, self.st1, self.st21, bool(refine), self.dstep,
                             c, d, dy, dx, tx, ty)
             dirs = np.column_stack([tx, ty, np.ones(n)])

@@ -44,18 +44,34 @@ def _pearson(sti, si, si2, n, st, st2):
     return c
 
 
+#: least share of the mask cylinder inside the volume for a correlation at an x-y face
+MIN_INSIDE = 0.4
+
+
 @njit(cache=True, fastmath=_FAST, error_model="numpy")
-def _sheared_one(M, z, y, x, tx, ty, K, kstep, n1, st1, st21):
+def _sheared_one(M, G, R, z, y, x, tx, ty, K, kstep, n1, st1, st21):
     """Correlation of the sheared template (axis through (z, y, x), shift (tx, ty) per slice).
 
-    M : (3, Z, Y, X) float32 packed maps (A, B, Q); slices z−K..z+K every
-    ``kstep`` are summed (bilinear in-slice interpolation, clamped at the faces).
+    M : (3, Z, Y, X) float32 packed maps (A, B, Q) of the zero-padded slices;
+    slices z−K..z+K every ``kstep`` are summed (bilinear in-slice interpolation,
+    clamped at the faces). G : (3, Y, X) float32 the template constants Σm, Σmt,
+    Σmt²/m over the part of the disc inside the slice; R : disc radius (voxels).
+    Where the disc stays ≥ R from the x-y faces the constants are n1, st1,
+    st21; nearer, the template is clipped to the volume and renormalised with
+    G (fibres cut by a face), and the score is 0 when less than
+    :data:`MIN_INSIDE` of the mask lies inside.
     """
     nz, ny, nx = M.shape[1], M.shape[2], M.shape[3]
     sa = 0.0
     sb = 0.0
     sq = 0.0
+    gn = 0.0
+    gt = 0.0
+    gt2 = 0.0
     cnt = 0
+    sy = abs(ty) * K
+    sx = abs(tx) * K
+    edge = y - sy < R or y + sy > ny - 1 - R or x - sx < R or x + sx > nx - 1 - R
     k = -K
     while k <= K:
         zz = z + k
@@ -83,10 +99,18 @@ def _sheared_one(M, z, y, x, tx, ty, K, kstep, n1, st1, st21):
             sa += w00 * M[0, zz, y0, x0] + w01 * M[0, zz, y0, x1] + w10 * M[0, zz, y1, x0] + w11 * M[0, zz, y1, x1]
             sb += w00 * M[1, zz, y0, x0] + w01 * M[1, zz, y0, x1] + w10 * M[1, zz, y1, x0] + w11 * M[1, zz, y1, x1]
             sq += w00 * M[2, zz, y0, x0] + w01 * M[2, zz, y0, x1] + w10 * M[2, zz, y1, x0] + w11 * M[2, zz, y1, x1]
+            if edge:
+                gn += w00 * G[0, y0, x0] + w01 * G[0, y0, x1] + w10 * G[0, y1, x0] + w11 * G[0, y1, x1]
+                gt += w00 * G[1, y0, x0] + w01 * G[1, y0, x1] + w10 * G[1, y1, x0] + w11 * G[1, y1, x1]
+                gt2 += w00 * G[2, y0, x0] + w01 * G[2, y0, x1] + w10 * G[2, y1, x0] + w11 * G[2, y1, x1]
             cnt += 1
         k += kstep
     if cnt == 0:
         return 0.0
+    if edge:
+        if gn < MIN_INSIDE * cnt * n1:
+            return 0.0
+        return _pearson(sa, sb, sq, gn, gt, gt2)
     return _pearson(sa, sb, sq, cnt * n1, cnt * st1, cnt * st21)
 
 
@@ -104,11 +128,12 @@ def _parab(cm, c0, cp, h):
 
 
 @njit(parallel=True, cache=True, fastmath=_FAST, error_model="numpy")
-def _corr_sheared(M, pz, py, px, tx, ty, kk, kstep, coarse, nb_start, nb_idx,
+def _corr_sheared(M, G, R, pz, py, px, tx, ty, kk, kstep, coarse, nb_start, nb_idx,
                   n1, st1, st21, refine, dstep, out_c, out_d, out_dy, out_dx, out_tx, out_ty):
     """Best orientation per point on the sheared-disc-stack template.
 
-    M : (3, Z, Y, X) float32 packed per-slice disc-filter maps (A, B, Q).
+    M : (3, Z, Y, X) float32 packed per-slice disc-filter maps (A, B, Q);
+    G, R : in-slice template constants and disc radius (see :func:`_sheared_one`).
     pz : (N,) int64 slice; py, px : (N,) float64 in-slice position (voxels).
     tx, ty : (D,) float64 shift per slice of each orientation; kk : (D,) int64
     half-length in slices; kstep : slice stride of the sum. coarse : (Dc,)
@@ -137,17 +162,17 @@ def _corr_sheared(M, pz, py, px, tx, ty, kk, kstep, coarse, nb_start, nb_idx,
         ks = 2 * kstep if two_stage else kstep
         for a in range(ncoarse):
             d = coarse[a]
-            c = _sheared_one(M, z, y, x, tx[d], ty[d], kk[d], ks, n1, st1, st21)
+            c = _sheared_one(M, G, R, z, y, x, tx[d], ty[d], kk[d], ks, n1, st1, st21)
             if c > best:
                 best = c
                 bi = d
                 bc = a
         if two_stage and bi >= 0:
-            best = _sheared_one(M, z, y, x, tx[bi], ty[bi], kk[bi], kstep, n1, st1, st21)
+            best = _sheared_one(M, G, R, z, y, x, tx[bi], ty[bi], kk[bi], kstep, n1, st1, st21)
         if two_stage:
             for b in range(nb_start[bc], nb_start[bc + 1]):
                 d = nb_idx[b]
-                c = _sheared_one(M, z, y, x, tx[d], ty[d], kk[d], kstep, n1, st1, st21)
+                c = _sheared_one(M, G, R, z, y, x, tx[d], ty[d], kk[d], kstep, n1, st1, st21)
                 if c > best:
                     best = c
                     bi = d
@@ -164,14 +189,14 @@ def _corr_sheared(M, pz, py, px, tx, ty, kk, kstep, coarse, nb_start, nb_idx,
         K = kk[bi]
         if refine:
             # orientation: parabola in tx and ty
-            cm = _sheared_one(M, z, y, x, btx - dstep, bty, K, kstep, n1, st1, st21)
-            cp = _sheared_one(M, z, y, x, btx + dstep, bty, K, kstep, n1, st1, st21)
+            cm = _sheared_one(M, G, R, z, y, x, btx - dstep, bty, K, kstep, n1, st1, st21)
+            cp = _sheared_one(M, G, R, z, y, x, btx + dstep, bty, K, kstep, n1, st1, st21)
             btx += _parab(cm, best, cp, dstep)
-            cm = _sheared_one(M, z, y, x, btx, bty - dstep, K, kstep, n1, st1, st21)
-            cp = _sheared_one(M, z, y, x, btx, bty + dstep, K, kstep, n1, st1, st21)
-            c0 = _sheared_one(M, z, y, x, btx, bty, K, kstep, n1, st1, st21)
+            cm = _sheared_one(M, G, R, z, y, x, btx, bty - dstep, K, kstep, n1, st1, st21)
+            cp = _sheared_one(M, G, R, z, y, x, btx, bty + dstep, K, kstep, n1, st1, st21)
+            c0 = _sheared_one(M, G, R, z, y, x, btx, bty, K, kstep, n1, st1, st21)
             bty += _parab(cm, c0, cp, dstep)
-            c0 = _sheared_one(M, z, y, x, btx, bty, K, kstep, n1, st1, st21)
+            c0 = _sheared_one(M, G, R, z, y, x, btx, bty, K, kstep, n1, st1, st21)
             if c0 > best:
                 best = c0
             else:
@@ -179,10 +204,10 @@ def _corr_sheared(M, pz, py, px, tx, ty, kk, kstep, coarse, nb_start, nb_idx,
                 bty = ty[bi]
             # centre: parabola in x and y
             h = 0.5
-            cxm = _sheared_one(M, z, y, x - h, btx, bty, K, kstep, n1, st1, st21)
-            cxp = _sheared_one(M, z, y, x + h, btx, bty, K, kstep, n1, st1, st21)
-            cym = _sheared_one(M, z, y - h, x, btx, bty, K, kstep, n1, st1, st21)
-            cyp = _sheared_one(M, z, y + h, x, btx, bty, K, kstep, n1, st1, st21)
+            cxm = _sheared_one(M, G, R, z, y, x - h, btx, bty, K, kstep, n1, st1, st21)
+            cxp = _sheared_one(M, G, R, z, y, x + h, btx, bty, K, kstep, n1, st1, st21)
+            cym = _sheared_one(M, G, R, z, y - h, x, btx, bty, K, kstep, n1, st1, st21)
+            cyp = _sheared_one(M, G, R, z, y + h, x, btx, bty, K, kstep, n1, st1, st21)
             out_dx[i] = _parab(cxm, best, cxp, h)
             out_dy[i] = _parab(cym, best, cyp, h)
         out_c[i] = best
@@ -271,15 +296,22 @@ def _corr_direct(V, pz, py, px, offs, tw, ww, coarse, nb_start, nb_idx, out_c, o
 
 
 @njit(parallel=True, cache=True, fastmath=_FAST, error_model="numpy")
-def _axial_corr(M, w, n1, st1, st21, out):
+def _axial_corr(M, G, w, out):
     """Correlation of a z-aligned cylinder of ``w`` slices (odd) centred at every voxel.
 
-    M : (3, Z, Y, X) maps; out : (Z, Y, X) float32. Near the z faces the
-    cylinder is truncated to the slices present. Running sums along z, one
+    M : (3, Z, Y, X) maps; G : (3, Y, X) in-slice template constants (Σm, Σmt,
+    Σmt²/m of the disc clipped to the slice); out : (Z, Y, X) float32. Near the
+    z faces the cylinder is truncated to the slices present, near the x-y faces
+    the disc is clipped (0 where less than :data:`MIN_INSIDE` of it is inside). Running sums along z, one
     image row at a time (contiguous in x): O(voxels).
     """
     Z, Y, X = M.shape[1], M.shape[2], M.shape[3]
     h = w // 2
+    gmax = 0.0
+    for y in range(Y):
+        for x in range(X):
+            gmax = max(gmax, G[0, y, x])
+    gmin = MIN_INSIDE * gmax
     for y in prange(Y):
         sa = np.zeros(X)
         sb = np.zeros(X)
@@ -307,4 +339,8 @@ def _axial_corr(M, w, n1, st1, st21, out):
                     sq[x] -= M[2, rem, y, x]
                 cnt -= 1
             for x in range(X):
-                out[z, y, x] = _pearson(sa[x], sb[x], sq[x], cnt * n1, cnt * st1, cnt * st21)
+                if G[0, y, x] < gmin:
+                    out[z, y, x] = 0.0
+                else:
+                    out[z, y, x] = _pearson(sa[x], sb[x], sq[x], cnt * G[0, y, x], cnt * G[1, y, x],
+                                            cnt * G[2, y, x])

@@ -20,9 +20,13 @@ With ``r`` the truth fibre's radius:
   of that truth fibre) ends within two diameters of them, and the mean and
   median distance (a truth fibre no track covers counts as not found);
 * **cut by a face** — truth fibres whose axis comes within their radius of an
-  x or y face of the volume (``bounds_um``; part of the cross-section lies
-  outside the scan): how many, and the recall over their samples within that
-  radius of the face (also included in ``recall``).
+  x or y face of the volume, on either side (``bounds_um``; part of the
+  cross-section lies outside the scan): how many, and the recall over their
+  samples within that radius of the face with the axis inside the volume
+  (also included in ``recall``); ``outside_share``: share of the truth length
+  whose axis lies outside the x-y faces (at most half the section visible:
+  out of scope for the tracker, whose centres lie inside the volume; included
+  in ``recall``).
 """
 
 from __future__ import annotations
@@ -56,6 +60,7 @@ class Score:
     free_end_median_um: float = float("nan")
     n_face_cut: int = 0
     face_cut_recall: float = float("nan")
+    outside_share: float = 0.0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -195,16 +200,17 @@ def score_tracks(tracks: list[Fibre], truth: list[Fibre], *, spacing_um: float =
     merges = int(sum(1 for v in per_track.values() if v >= 2))
     # free ends
     n_free, found, errs = 0, 0, []
-    n_cut, cut_recall = 0, float("nan")
+    n_cut, cut_recall, outside = 0, float("nan"), 0.0
     if bounds_um is not None:
         b = np.asarray(bounds_um, np.float64).reshape(3, 2)
         # fibres cut by an x or y face: axis within the fibre's radius of it
         face_d = np.minimum(np.minimum(tp[:, 0] - b[0, 0], b[0, 1] - tp[:, 0]),
                             np.minimum(tp[:, 1] - b[1, 0], b[1, 1] - tp[:, 1]))
-        cut = face_d <= tr
-        n_cut = int(len(np.unique(tl[cut])))
+        n_cut = int(len(np.unique(tl[np.abs(face_d) <= tr])))
+        cut = (face_d >= 0) & (face_d <= tr)
         if cut.any():
             cut_recall = float(matched[cut].mean())
+        outside = float(np.mean(face_d < 0))
         ends_k = [(f.points_um[0], f.points_um[-1]) for f in tracks]
         for i, f in enumerate(truth):
             r = float(np.nanmean(f.radius_um)) if f.radius_um is not None else default_radius_um
@@ -223,5 +229,5 @@ def score_tracks(tracks: list[Fibre], truth: list[Fibre], *, spacing_um: float =
         recall, precision, rms, float(np.mean(comp)), float(np.mean(frag)) if frag else 0.0, merges,
         n_truth, n_tracks, n_free, (found / n_free) if n_free else float("nan"),
         float(np.mean(errs)) if errs else float("nan"),
-        float(np.median(errs)) if errs else float("nan"), n_cut, cut_recall,
+        float(np.median(errs)) if errs else float("nan"), n_cut, cut_recall, outside,
     )

@@ -178,21 +178,20 @@ def test_score_counts_fibres_cut_by_a_face():
     assert s.n_face_cut == 1 and s.face_cut_recall == 1.0, s
 
 
-@pytest.mark.parametrize("gap_vox", [7, 2])
-def test_fibre_touching_the_face(gap_vox):
+@pytest.mark.parametrize("gap_vox", [7, 4, 2, 0])
+def test_fibre_cut_by_the_face(gap_vox):
+    """Axis ``gap_vox`` voxels from x = 0 (radius 6 voxels): the template is clipped at the face."""
     vol, truth = synthetic_yarn((60, 40, 40), VOX, n_fibres=1, twist_per_mm=0.0, snr=8, seed=0,
                                 yarn_radius_um=0.0)
-    shift = int(round(truth[0].points_um[0, 0] / VOX)) - gap_vox  # fibre axis gap_vox voxels from x = 0
+    shift = int(round(truth[0].points_um[0, 0] / VOX)) - gap_vox
     vol = np.roll(vol, -shift, axis=2)
     vol[:, :, -shift:] = np.median(vol)
     truth[0].points_um[:, 0] -= shift * VOX
     res = track_fibres(vol, voxel_um=VOX, params=TrackParams(min_length_um=20))
-    if gap_vox * VOX >= 5.0:  # touching the face: tracked as usual
-        assert len(res.fibres) == 1
-        s = score_tracks(res.fibres, truth)
-        assert s.recall >= 0.95 and s.rms_um <= 0.5, s
-    else:  # cut by the face (known limit: the mirrored border lowers the correlation): no crash, no junk
-        assert len(res.fibres) <= 1
+    assert len(res.fibres) == 1
+    s = score_tracks(res.fibres, truth, bounds_um=_bounds(vol.shape, VOX))
+    assert s.recall >= 0.95 and s.rms_um <= 0.55 * VOX, s
+    assert s.n_face_cut == (1 if gap_vox * VOX <= 5.0 else 0), s
 
 
 class _Huge:
