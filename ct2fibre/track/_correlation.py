@@ -162,6 +162,33 @@ def disc_kernels(params: TrackParams, voxel_um: float, *, supersample: int = 8):
     return kt.astype(np.float32), km.astype(np.float32), float(km.sum()), float(kt.sum()), float(st2.sum())
 
 
+def interpolated_st2(kt: np.ndarray, km: np.ndarray, steps: int = 8) -> np.ndarray:
+    """Σ(m·t)²/m of the bilinearly interpolated template at in-slice fractions (a, b)/steps.
+
+    Reading the disc-filter maps at a fractional position (fy, fx) by bilinear
+    interpolation correlates the image with the mixture of the template shifted
+    to the four neighbouring voxels (weights (1−fy)(1−fx), ...): its Σm and Σmt
+    equal the template's, its Σ(mt)²/m is lower. Returns the (steps+1, steps+1)
+    table of that sum (float64), used by the correlation's denominator.
+    """
+    n = kt.shape[0]
+    out = np.empty((steps + 1, steps + 1))
+    kt64 = kt.astype(np.float64)
+    km64 = km.astype(np.float64)
+    for a in range(steps + 1):
+        for b in range(steps + 1):
+            fy, fx = a / steps, b / steps
+            mt = np.zeros((n + 1, n + 1))
+            mm = np.zeros((n + 1, n + 1))
+            for dy, dx, w in ((0, 0, (1 - fy) * (1 - fx)), (0, 1, (1 - fy) * fx), (1, 0, fy * (1 - fx)),
+                              (1, 1, fy * fx)):
+                mt[dy:dy + n, dx:dx + n] += w * kt64
+                mm[dy:dy + n, dx:dx + n] += w * km64
+            ok = mm > 0
+            out[a, b] = float(np.sum(mt[ok] ** 2 / mm[ok]))
+    return out
+
+
 def direct_template(params: TrackParams, voxel_um: float, dirs: np.ndarray):
     """Sample offsets (D, S, 3) as (dz, dy, dx), template values (S,) and weights (S,) of the 3-D template."""
     ri = params.inner_radius_um / voxel_um
@@ -208,6 +235,7 @@ class _Engine:
         self.direct = params.orientation_cone_deg > 45.0
         d = self.orient.dirs
         self.kt, self.km, self.n1, self.st1, self.st21 = disc_kernels(params, voxel_um)
+        self.t2_table = interpolated_st2(self.kt, self.km)
         half = 0.5 * params.cylinder_length_um / voxel_um
         if self.direct:
             self.offs, self.tw, self.ww = direct_template(params, voxel_um, d)
@@ -377,7 +405,7 @@ class _Engine:
         else:
             tx = np.zeros(n)
             ty = np.zeros(n)
-            K._corr_sheared(M, self.face_constants(*M.shape[2:]), self.kt.shape[0] // 2, z, y, x, self.tx, self.ty, self.kk, self.kstep, o.coarse, o.nb_start,
+            K._corr_sheared(M, self.face_constants(*M.shape[2:]), self.kt.shape[0] // 2, self.t2_table, z, y, x, self.tx, self.ty, self.kk, self.kstep, o.coarse, o.nb_start,
                             o.nb_idx, self.n1, self.st1, self.st21, bool(refine), self.dstep,
                             c, d, dy, dx, tx, ty)
             dirs = np.column_stack([tx, ty, np.ones(n)])

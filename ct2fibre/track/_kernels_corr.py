@@ -49,7 +49,7 @@ MIN_INSIDE = 0.4
 
 
 @njit(cache=True, fastmath=_FAST, error_model="numpy")
-def _sheared_one(M, G, R, z, y, x, tx, ty, K, kstep, n1, st1, st21):
+def _sheared_one(M, G, R, T2, z, y, x, tx, ty, K, kstep, n1, st1, st21):
     """Correlation of the sheared template (axis through (z, y, x), shift (tx, ty) per slice).
 
     M : (3, Z, Y, X) float32 packed maps (A, B, Q) of the zero-padded slices;
@@ -59,7 +59,12 @@ def _sheared_one(M, G, R, z, y, x, tx, ty, K, kstep, n1, st1, st21):
     Where the disc stays ≥ R from the x-y faces the constants are n1, st1,
     st21; nearer, the template is clipped to the volume and renormalised with
     G (fibres cut by a face), and the score is 0 when less than
-    :data:`MIN_INSIDE` of the mask lies inside.
+    :data:`MIN_INSIDE` of the mask lies inside. T2 : (S+1, S+1) float64
+    Σ(m·t)²/m of the template as bilinear interpolation at in-slice fraction
+    (fy, fx) = (a/S, b/S) makes it: the interpolated sums are those of a
+    mixture of the four shifted templates, whose Σmt²/m is smaller than the
+    single template's; the correlation uses it (otherwise off-grid points of
+    fibres only a few voxels wide score much lower).
     """
     nz, ny, nx = M.shape[1], M.shape[2], M.shape[3]
     sa = 0.0
@@ -68,6 +73,8 @@ def _sheared_one(M, G, R, z, y, x, tx, ty, K, kstep, n1, st1, st21):
     gn = 0.0
     gt = 0.0
     gt2 = 0.0
+    t2 = 0.0
+    S = T2.shape[0] - 1
     cnt = 0
     sy = abs(ty) * K
     sx = abs(tx) * K
@@ -99,6 +106,7 @@ def _sheared_one(M, G, R, z, y, x, tx, ty, K, kstep, n1, st1, st21):
             sa += w00 * M[0, zz, y0, x0] + w01 * M[0, zz, y0, x1] + w10 * M[0, zz, y1, x0] + w11 * M[0, zz, y1, x1]
             sb += w00 * M[1, zz, y0, x0] + w01 * M[1, zz, y0, x1] + w10 * M[1, zz, y1, x0] + w11 * M[1, zz, y1, x1]
             sq += w00 * M[2, zz, y0, x0] + w01 * M[2, zz, y0, x1] + w10 * M[2, zz, y1, x0] + w11 * M[2, zz, y1, x1]
+            t2 += T2[int(fy * S + 0.5), int(fx * S + 0.5)]
             if edge:
                 gn += w00 * G[0, y0, x0] + w01 * G[0, y0, x1] + w10 * G[0, y1, x0] + w11 * G[0, y1, x1]
                 gt += w00 * G[1, y0, x0] + w01 * G[1, y0, x1] + w10 * G[1, y1, x0] + w11 * G[1, y1, x1]
@@ -111,7 +119,7 @@ def _sheared_one(M, G, R, z, y, x, tx, ty, K, kstep, n1, st1, st21):
         if gn < MIN_INSIDE * cnt * n1:
             return 0.0
         return _pearson(sa, sb, sq, gn, gt, gt2)
-    return _pearson(sa, sb, sq, cnt * n1, cnt * st1, cnt * st21)
+    return _pearson(sa, sb, sq, cnt * n1, cnt * st1, t2)
 
 
 @njit(cache=True)
@@ -128,12 +136,13 @@ def _parab(cm, c0, cp, h):
 
 
 @njit(parallel=True, cache=True, fastmath=_FAST, error_model="numpy")
-def _corr_sheared(M, G, R, pz, py, px, tx, ty, kk, kstep, coarse, nb_start, nb_idx,
+def _corr_sheared(M, G, R, T2, pz, py, px, tx, ty, kk, kstep, coarse, nb_start, nb_idx,
                   n1, st1, st21, refine, dstep, out_c, out_d, out_dy, out_dx, out_tx, out_ty):
     """Best orientation per point on the sheared-disc-stack template.
 
     M : (3, Z, Y, X) float32 packed per-slice disc-filter maps (A, B, Q);
-    G, R : in-slice template constants and disc radius (see :func:`_sheared_one`).
+    G, R, T2 : in-slice template constants, disc radius and the interpolated
+    template's Σmt²/m table (see :func:`_sheared_one`).
     pz : (N,) int64 slice; py, px : (N,) float64 in-slice position (voxels).
     tx, ty : (D,) float64 shift per slice of each orientation; kk : (D,) int64
     half-length in slices; kstep : slice stride of the sum. coarse : (Dc,)
@@ -162,17 +171,17 @@ def _corr_sheared(M, G, R, pz, py, px, tx, ty, kk, kstep, coarse, nb_start, nb_i
         ks = 2 * kstep if two_stage else kstep
         for a in range(ncoarse):
             d = coarse[a]
-            c = _sheared_one(M, G, R, z, y, x, tx[d], ty[d], kk[d], ks, n1, st1, st21)
+            c = _sheared_one(M, G, R, T2, z, y, x, tx[d], ty[d], kk[d], ks, n1, st1, st21)
             if c > best:
                 best = c
                 bi = d
                 bc = a
         if two_stage and bi >= 0:
-            best = _sheared_one(M, G, R, z, y, x, tx[bi], ty[bi], kk[bi], kstep, n1, st1, st21)
+            best = _sheared_one(M, G, R, T2, z, y, x, tx[bi], ty[bi], kk[bi], kstep, n1, st1, st21)
         if two_stage:
             for b in range(nb_start[bc], nb_start[bc + 1]):
                 d = nb_idx[b]
-                c = _sheared_one(M, G, R, z, y, x, tx[d], ty[d], kk[d], kstep, n1, st1, st21)
+                c = _sheared_one(M, G, R, T2, z, y, x, tx[d], ty[d], kk[d], kstep, n1, st1, st21)
                 if c > best:
                     best = c
                     bi = d
@@ -189,14 +198,14 @@ def _corr_sheared(M, G, R, pz, py, px, tx, ty, kk, kstep, coarse, nb_start, nb_i
         K = kk[bi]
         if refine:
             # orientation: parabola in tx and ty
-            cm = _sheared_one(M, G, R, z, y, x, btx - dstep, bty, K, kstep, n1, st1, st21)
-            cp = _sheared_one(M, G, R, z, y, x, btx + dstep, bty, K, kstep, n1, st1, st21)
+            cm = _sheared_one(M, G, R, T2, z, y, x, btx - dstep, bty, K, kstep, n1, st1, st21)
+            cp = _sheared_one(M, G, R, T2, z, y, x, btx + dstep, bty, K, kstep, n1, st1, st21)
             btx += _parab(cm, best, cp, dstep)
-            cm = _sheared_one(M, G, R, z, y, x, btx, bty - dstep, K, kstep, n1, st1, st21)
-            cp = _sheared_one(M, G, R, z, y, x, btx, bty + dstep, K, kstep, n1, st1, st21)
-            c0 = _sheared_one(M, G, R, z, y, x, btx, bty, K, kstep, n1, st1, st21)
+            cm = _sheared_one(M, G, R, T2, z, y, x, btx, bty - dstep, K, kstep, n1, st1, st21)
+            cp = _sheared_one(M, G, R, T2, z, y, x, btx, bty + dstep, K, kstep, n1, st1, st21)
+            c0 = _sheared_one(M, G, R, T2, z, y, x, btx, bty, K, kstep, n1, st1, st21)
             bty += _parab(cm, c0, cp, dstep)
-            c0 = _sheared_one(M, G, R, z, y, x, btx, bty, K, kstep, n1, st1, st21)
+            c0 = _sheared_one(M, G, R, T2, z, y, x, btx, bty, K, kstep, n1, st1, st21)
             if c0 > best:
                 best = c0
             else:
@@ -204,10 +213,10 @@ def _corr_sheared(M, G, R, pz, py, px, tx, ty, kk, kstep, coarse, nb_start, nb_i
                 bty = ty[bi]
             # centre: parabola in x and y
             h = 0.5
-            cxm = _sheared_one(M, G, R, z, y, x - h, btx, bty, K, kstep, n1, st1, st21)
-            cxp = _sheared_one(M, G, R, z, y, x + h, btx, bty, K, kstep, n1, st1, st21)
-            cym = _sheared_one(M, G, R, z, y - h, x, btx, bty, K, kstep, n1, st1, st21)
-            cyp = _sheared_one(M, G, R, z, y + h, x, btx, bty, K, kstep, n1, st1, st21)
+            cxm = _sheared_one(M, G, R, T2, z, y, x - h, btx, bty, K, kstep, n1, st1, st21)
+            cxp = _sheared_one(M, G, R, T2, z, y, x + h, btx, bty, K, kstep, n1, st1, st21)
+            cym = _sheared_one(M, G, R, T2, z, y - h, x, btx, bty, K, kstep, n1, st1, st21)
+            cyp = _sheared_one(M, G, R, T2, z, y + h, x, btx, bty, K, kstep, n1, st1, st21)
             out_dx[i] = _parab(cxm, best, cxp, h)
             out_dy[i] = _parab(cym, best, cyp, h)
         out_c[i] = best

@@ -75,7 +75,11 @@ class TrackParams:
     max_gap_um : float
         A step of the trace may not cross more than this length of fibre
         without candidate centres (so a line stops at a fibre end instead of
-        jumping to the next staple fibre on the same path).
+        jumping to the next staple fibre on the same path); at least one
+        slice. Staple fibres following each other in a yarn lane can be
+        nearly collinear with only a few μm of dark axis between their
+        (rounded) tips: 2.5 μm separates them on the phantoms (bench part F)
+        while still bridging single-slice drop-outs of the candidates.
     centreline_window_um : float
         Length of the local quadratic fit that smooths each traced line into
         the output centreline (0: raw per-slice points).
@@ -99,7 +103,7 @@ class TrackParams:
     candidates: str = "slice-peaks"
     orientation_search: str = "coarse-to-fine"
     centreline_window_um: float = 20.0
-    max_gap_um: float = 3.0
+    max_gap_um: float = 2.5
 
     def __post_init__(self) -> None:
         for f in fields(self):

@@ -180,7 +180,7 @@ def track_fibres(
               alpha=math.radians(params.search_cone_angle_deg),
               min_step=params.min_step_pct / 100.0 * L, md=params.min_distance_um / vs,
               rc=params.outer_radius_um / vs, cdir=params.direction_coefficient,
-              minq=params.min_continuation_quality, max_gap=params.max_gap_um / vs,
+              minq=params.min_continuation_quality, max_gap=max(1.0, params.max_gap_um / vs),
               ext_max=int(math.ceil(0.5 * params.cylinder_length_um / vs)) + 2)
     chunks: dict[int, list] = {}
     tips: dict[int, np.ndarray] = {}
