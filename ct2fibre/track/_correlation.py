@@ -112,9 +112,11 @@ def _profile(rho: np.ndarray, ri: float, ro: float, rm: float, blur: float = 0.0
         return _profile_sharp(rho, ri, ro, rm)
     from scipy.special import i0e
 
+    # integrand step h, output table every 0.02 voxel (linear interpolation of the smooth
+    # blurred profile: error < 1e-4); a finer table cost ~0.15 s per call
     h = min(0.01, blur / 8)
     rr = np.arange(0.0, rm + 6 * blur + h, h)
-    r_tab = np.arange(0.0, float(np.max(rho)) + 2 * h, h)
+    r_tab = np.arange(0.0, float(np.max(rho)) + 0.04, 0.02)
     f = _profile_sharp(rr, ri, ro, rm)
     s2 = blur * blur
     ker = (rr[None, :] / s2) * i0e(r_tab[:, None] * rr[None, :] / s2) * np.exp(
@@ -236,6 +238,11 @@ class _Engine:
         d = self.orient.dirs
         self.kt, self.km, self.n1, self.st1, self.st21 = disc_kernels(params, voxel_um)
         self.t2_table = interpolated_st2(self.kt, self.km)
+        # orientations of the fine set near each orientation (a prior from the neighbouring slice)
+        fine = d[: self.orient.n_fine]
+        near = np.abs(d @ fine.T) >= math.cos(math.radians(1.5 * params.angular_sampling_deg))
+        self.pnb_start = np.concatenate([[0], np.cumsum(near.sum(axis=1))]).astype(np.int64)
+        self.pnb_idx = np.nonzero(near)[1].astype(np.int64)
         half = 0.5 * params.cylinder_length_um / voxel_um
         if self.direct:
             self.offs, self.tw, self.ww = direct_template(params, voxel_um, d)
@@ -384,8 +391,14 @@ class _Engine:
         fx = _parabola(C, z, y, x, nx, axis=2)
         return z, y + fy, x + fx
 
-    def orient_at(self, sm, M, z, y, x, refine=True):
-        """Best correlation (−1..1), unit orientation (N, 3) and refined (y, x) at points."""
+    def orient_at(self, sm, M, z, y, x, refine=True, prior=None, prior_min=2.0):
+        """Best correlation (−1..1), unit orientation (N, 3) and refined (y, x) at points.
+
+        ``prior`` (N,) int64: an orientation index per point (-1: none) whose
+        neighbourhood is searched instead of the whole set, unless its best
+        correlation is below ``prior_min`` (−1..1). Returns also the index of
+        the best orientation when ``prior`` is given.
+        """
         n = len(z)
         c = np.empty(n, np.float64)
         d = np.empty(n, np.int64)
@@ -393,7 +406,8 @@ class _Engine:
         dx = np.zeros(n, np.float64)
         o = self.orient
         if n == 0:
-            return c, np.zeros((0, 3)), np.asarray(y, np.float64), np.asarray(x, np.float64)
+            out = (c, np.zeros((0, 3)), np.asarray(y, np.float64), np.asarray(x, np.float64))
+            return out if prior is None else out + (d,)
         z = np.ascontiguousarray(z, np.int64)
         y = np.ascontiguousarray(y, np.float64)
         x = np.ascontiguousarray(x, np.float64)
@@ -407,9 +421,12 @@ class _Engine:
             ty = np.zeros(n)
             K._corr_sheared(M, self.face_constants(*M.shape[2:]), self.kt.shape[0] // 2, self.t2_table, z, y, x, self.tx, self.ty, self.kk, self.kstep, o.coarse, o.nb_start,
                             o.nb_idx, self.n1, self.st1, self.st21, bool(refine), self.dstep,
-                            c, d, dy, dx, tx, ty)
+                            np.full(n, -1, np.int64) if prior is None else np.ascontiguousarray(prior, np.int64),
+                            self.pnb_start, self.pnb_idx, float(prior_min), c, d, dy, dx, tx, ty)
             dirs = np.column_stack([tx, ty, np.ones(n)])
             dirs /= np.linalg.norm(dirs, axis=1)[:, None]
+        if prior is not None:
+            return c, dirs, y + dy, x + dx, d
         return c, dirs, y + dy, x + dx
 
 

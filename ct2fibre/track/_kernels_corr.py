@@ -137,7 +137,8 @@ def _parab(cm, c0, cp, h):
 
 @njit(parallel=True, cache=True, fastmath=_FAST, error_model="numpy")
 def _corr_sheared(M, G, R, T2, pz, py, px, tx, ty, kk, kstep, coarse, nb_start, nb_idx,
-                  n1, st1, st21, refine, dstep, out_c, out_d, out_dy, out_dx, out_tx, out_ty):
+                  n1, st1, st21, refine, dstep, prior, pnb_start, pnb_idx, prior_min,
+                  out_c, out_d, out_dy, out_dx, out_tx, out_ty):
     """Best orientation per point on the sheared-disc-stack template.
 
     M : (3, Z, Y, X) float32 packed per-slice disc-filter maps (A, B, Q);
@@ -153,7 +154,11 @@ def _corr_sheared(M, G, R, T2, pz, py, px, tx, ty, kk, kstep, coarse, nb_start, 
     centre) and at ±dstep in the shifts tx, ty (sub-sampling orientation).
     Outputs: out_c (N,) correlation in [-1, 1]; out_d (N,) orientation index;
     out_dy, out_dx (N,) sub-voxel shift of the peak; out_tx, out_ty (N,)
-    refined shifts per slice. With a neighbour list the coarse orientations are
+    refined shifts per slice. prior : (N,) int64 orientation index known for the
+    point (the best one of the same fibre a slice away) or -1; with a prior only
+    the orientations ``pnb_idx[pnb_start[p]:pnb_start[p+1]]`` near it are
+    evaluated, and the full search runs when their best is below ``prior_min``.
+    With a neighbour list the coarse orientations are
     ranked on every second summed slice (stride 2·kstep) and the best one rescored
     at kstep. Cost O(N · (Dc/2 + neighbours + 11) · 2K / kstep).
     """
@@ -167,24 +172,36 @@ def _corr_sheared(M, G, R, T2, pz, py, px, tx, ty, kk, kstep, coarse, nb_start, 
         y = py[i]
         x = px[i]
         two_stage = nb_start.shape[0] > 1
-        # coarse stage on every second summed slice (ranking only), then rescored at full stride
-        ks = 2 * kstep if two_stage else kstep
-        for a in range(ncoarse):
-            d = coarse[a]
-            c = _sheared_one(M, G, R, T2, z, y, x, tx[d], ty[d], kk[d], ks, n1, st1, st21)
-            if c > best:
-                best = c
-                bi = d
-                bc = a
-        if two_stage and bi >= 0:
-            best = _sheared_one(M, G, R, T2, z, y, x, tx[bi], ty[bi], kk[bi], kstep, n1, st1, st21)
-        if two_stage:
-            for b in range(nb_start[bc], nb_start[bc + 1]):
-                d = nb_idx[b]
+        pr = prior[i]
+        if pr >= 0:
+            for b in range(pnb_start[pr], pnb_start[pr + 1]):
+                d = pnb_idx[b]
                 c = _sheared_one(M, G, R, T2, z, y, x, tx[d], ty[d], kk[d], kstep, n1, st1, st21)
                 if c > best:
                     best = c
                     bi = d
+            if best < prior_min:  # the prior does not fit (another fibre, a bend): full search
+                best = -2.0
+                bi = -1
+        if bi < 0:
+            # coarse stage on every second summed slice (ranking only), then rescored at full stride
+            ks = 2 * kstep if two_stage else kstep
+            for a in range(ncoarse):
+                d = coarse[a]
+                c = _sheared_one(M, G, R, T2, z, y, x, tx[d], ty[d], kk[d], ks, n1, st1, st21)
+                if c > best:
+                    best = c
+                    bi = d
+                    bc = a
+            if two_stage and bi >= 0:
+                best = _sheared_one(M, G, R, T2, z, y, x, tx[bi], ty[bi], kk[bi], kstep, n1, st1, st21)
+            if two_stage:
+                for b in range(nb_start[bc], nb_start[bc + 1]):
+                    d = nb_idx[b]
+                    c = _sheared_one(M, G, R, T2, z, y, x, tx[d], ty[d], kk[d], kstep, n1, st1, st21)
+                    if c > best:
+                        best = c
+                        bi = d
         out_d[i] = bi
         out_dy[i] = 0.0
         out_dx[i] = 0.0

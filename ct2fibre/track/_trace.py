@@ -218,11 +218,7 @@ def track_fibres(
         else:
             by0, bx0 = 0, 0
         M = eng.maps(sm)  # also for the full hemisphere: the axial candidate filter needs them
-        zn, yn, xn, cn, on = _candidates(eng, sm, M, new_lo - d_lo, c_hi - d_lo)
-        # a fibre centre is brighter than half-way between background and fibre: drops the
-        # candidates of the axial filter's fading tail past a fibre end (free ends, staple gaps)
-        bright = _centre_grey(sm, zn, yn, xn) >= 0.5 * (bg_fg[0] + bg_fg[1])
-        zn, yn, xn, cn, on = zn[bright], yn[bright], xn[bright], cn[bright], on[bright]
+        zn, yn, xn, cn, on = _candidates(eng, sm, M, new_lo - d_lo, c_hi - d_lo, 0.5 * (bg_fg[0] + bg_fg[1]), d_lo)
         # radius at every candidate now, while its grey values are at hand
         rn = _radius_vox(sm, np.column_stack([xn, yn, zn.astype(np.float64)]), on, eng, bg_fg)
         del M, sm, data
@@ -347,8 +343,16 @@ def track_fibres(
     return TrackResult(fibres, params, vs, shape, stats, out_warn)
 
 
-def _candidates(eng: _Engine, sm, M, lo: int, hi: int):
-    """Candidate centres in slices lo..hi of the slab: (z, y, x, C 0–100, orientation (N, 3))."""
+def _candidates(eng: _Engine, sm, M, lo: int, hi: int, level: float, z_offset: int = 0):
+    """Candidate centres in slices lo..hi of the slab: (z, y, x, C 0–100, orientation (N, 3)).
+
+    A fibre centre is brighter than ``level`` (half-way between background and
+    fibre): darker peaks — the axial filter's fading tail past a fibre end
+    (free ends, staple gaps) and the gaps between fibres, ~23 % of the peaks
+    on the ring-spun phantom — are dropped before the orientation search.
+    ``z_offset``: the slab's first slice in the volume (key slices of the
+    orientation search are global, so tracks do not depend on the slab size).
+    """
     p = eng.p
     Y, X = sm.shape[1:]
     if p.candidates == "dense":
@@ -363,11 +367,58 @@ def _candidates(eng: _Engine, sm, M, lo: int, hi: int):
     else:
         C0 = eng.axial_map(M)
         z, y, x = eng.peaks(C0, lo, hi, eng.cand_min)
-    c, dirs, y, x = eng.orient_at(sm, M, z, y, x, refine=True)
+    bright = _centre_grey(sm, z, y, x) >= level
+    z, y, x = z[bright], y[bright], x[bright]
+    if p.candidates == "dense" or eng.direct or p.orientation_search != "coarse-to-fine":
+        c, dirs, y, x = eng.orient_at(sm, M, z, y, x, refine=True)
+    else:
+        c, dirs, y, x = _orient_with_prior(eng, sm, M, z, y, x, z_offset)
     y = np.clip(y, 0, Y - 1)
     x = np.clip(x, 0, X - 1)
     c = np.clip(c, 0, 1) * 100.0
     return np.asarray(z, np.int64), y, x, c, dirs
+
+
+#: key slices of the orientation search (every third): the full search runs there, the slices
+#: between start from the orientation of the same fibre in the adjacent key slice
+_KEY = 3
+
+
+def _orient_with_prior(eng: _Engine, sm, M, z, y, x, z_offset: int = 0):
+    """Orientation search with the full set on every third slice, near a prior elsewhere.
+
+    A fibre's orientation changes little from slice to slice: a candidate next
+    to a key slice whose candidate, moved one slice along its orientation,
+    lies within one voxel, searches only the orientations within 1.5 × the
+    angular sampling of that one (and the full set when their best correlation
+    is below the minimum continuation quality). Same tracks as the full search
+    on the phantoms at ~60 % of its cost (benchmarks/bench_track.py).
+    """
+    n = len(z)
+    key = ((z + z_offset) % _KEY) == 0
+    c = np.empty(n)
+    dirs = np.empty((n, 3))
+    yo = np.empty(n)
+    xo = np.empty(n)
+    ki = np.flatnonzero(key)
+    c[ki], dirs[ki], yo[ki], xo[ki], d_key = eng.orient_at(sm, M, z[ki], y[ki], x[ki], refine=True,
+                                                           prior=np.full(len(ki), -1, np.int64))
+    oi = np.flatnonzero(~key)
+    prior = np.full(len(oi), -1, np.int64)
+    if len(ki) and len(oi):
+        tz = np.maximum(dirs[ki, 2], 1e-6)
+        sx, sy = dirs[ki, 0] / tz, dirs[ki, 1] / tz
+        # key candidates moved one slice up and one slice down along their orientation
+        pts = np.concatenate([np.column_stack([xo[ki] + s * sx, yo[ki] + s * sy, (z[ki] + s) * 1e3])
+                              for s in (1.0, -1.0)])
+        src = np.concatenate([d_key, d_key])
+        tree = cKDTree(pts)
+        dist, j = tree.query(np.column_stack([x[oi], y[oi], z[oi] * 1e3]), distance_upper_bound=1.0)
+        ok = np.isfinite(dist)
+        prior[ok] = src[j[ok]]
+    c[oi], dirs[oi], yo[oi], xo[oi], _ = eng.orient_at(sm, M, z[oi], y[oi], x[oi], refine=True, prior=prior,
+                                                       prior_min=eng.cand_min)
+    return c, dirs, yo, xo
 
 
 def _centre_grey(sm: np.ndarray, z, y, x) -> np.ndarray:
