@@ -184,6 +184,9 @@ def part_d(args):
         ph = make_phantom("tiny", seed=3, voxel_um=vs, n_slices=n, width_px=w, height_px=w, psf_sigma_px=0.7)
         tracks, wall, cpu = ours(ph, TrackParams(min_length_um=args.min_length))
         row(f"diameter {d_px:2d} px ({vs:.3f} um)", ph, tracks, wall, cpu, args.min_length)
+        if d_px == 4:  # fibres in contact correlate ~70-78 at this sampling: a lower seed threshold
+            tracks, wall, cpu = ours(ph, TrackParams(min_length_um=args.min_length, min_seed_correlation=70.0))
+            row("  4 px, min_seed_corr. 70", ph, tracks, wall, cpu, args.min_length)
 
 
 def part_e(args):

@@ -151,6 +151,28 @@ def test_tiny_phantom_accuracy():
     assert full.precision >= 0.98, full
 
 
+def test_narrow_fibre_off_grid_correlates_high():
+    """4 voxels per diameter, axis half a voxel off the grid: the interpolated template is accounted for."""
+    vs = 2.5
+    vol, truth = synthetic_yarn((40, 24, 24), vs, n_fibres=1, twist_per_mm=0.0, snr=np.inf, seed=0,
+                                yarn_radius_um=0.0, blur_um=0.5 * vs)
+    pts = truth[0].points_um[15:25]
+    assert np.allclose((pts[:, :2] / vs) % 1.0, 0.5)  # centred between voxels
+    c, _ = cylinder_correlation(vol, voxel_um=vs, points_um=pts)
+    assert np.all(c >= 95), c
+
+
+def test_small_fibres_4px_are_tracked():
+    from ct2fibre.phantom import make_phantom
+
+    vs = 2.5  # 10 μm fibres: 4 voxels per diameter
+    ph = make_phantom("tiny", seed=3, voxel_um=vs, n_slices=96, width_px=48, height_px=48, psf_sigma_px=0.7)
+    res = track_fibres(ph.volume, voxel_um=vs, params=TrackParams(min_length_um=50.0))
+    s = score_tracks(res.fibres, [f for f in ph.fibres if f.curved_length_um >= 60.0])
+    assert s.recall >= 0.8 and s.rms_um <= 0.5 * vs, s
+    assert score_tracks(res.fibres, ph.fibres).precision >= 0.98
+
+
 def test_staple_ends_found_and_not_merged():
     """Many free ends (100 μm staples): lines stop at each end instead of joining the next fibre."""
     from ct2fibre.phantom import make_phantom
