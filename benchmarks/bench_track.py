@@ -94,7 +94,7 @@ def part_a(args):
     cases += [(f"cylinder_length {c:g} um", {"cylinder_length_um": c}) for c in (10.0, 30.0)]
     cases += [(f"search_cone_length {c:g} um", {"search_cone_length_um": c}) for c in (15.0, 45.0)]
     cases += [(f"search_cone_angle {c:g} deg", {"search_cone_angle_deg": c}) for c in (10.0, 30.0)]
-    cases += [("coarse-to-fine orientations", {"orientation_search": "coarse-to-fine"})]
+    cases += [("exhaustive orientations", {"orientation_search": "exhaustive"})]  # no prior, every orientation
     cases += [("orientation_cone 20 deg", {"orientation_cone_deg": 20.0})]
     if args.dense:
         cases += [("candidates dense", {"candidates": "dense"})]

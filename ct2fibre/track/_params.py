@@ -69,9 +69,12 @@ class TrackParams:
         ``"dense"``: at every voxel (XFiber's exhaustive map; slow).
     orientation_search : {"coarse-to-fine", "exhaustive"}
         ``"coarse-to-fine"`` (default) evaluates a set twice as coarse and then the
-        orientations of the full set within 1.5 × the sampling of its best;
-        ``"exhaustive"`` evaluates every orientation of the set (same accuracy
-        on the ring-spun phantom, ~1.3× the CPU time; see benchmarks/bench_track.py).
+        orientations of the full set within 1.5 × the sampling of its best, on
+        every third slice; between them a candidate continuing a fibre of the
+        adjacent key slice searches only near that fibre's orientation;
+        ``"exhaustive"`` evaluates every orientation of the set at every
+        candidate (same accuracy on the ring-spun phantom, more CPU time; see
+        benchmarks/bench_track.py part A).
     max_gap_um : float
         A step of the trace may not cross more than this length of fibre
         without candidate centres (so a line stops at a fibre end instead of

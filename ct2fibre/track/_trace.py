@@ -26,6 +26,10 @@ __all__ = ["track_fibres", "TrackResult", "TrackWarning"]
 logger = logging.getLogger(__name__)
 
 
+#: below this many voxels per fibre diameter the tracker suggests a lower seed threshold
+SMALL_FIBRE_VOX = 5.0
+
+
 class TrackWarning(UserWarning):
     """Something about the data or parameters the user should know (tracking still ran)."""
 
@@ -333,6 +337,12 @@ def track_fibres(
                   f"{params.outer_radius_um:g}–{params.mask_radius_um:g} μm: check the voxel size "
                   f"({vs:g} μm; {vs * r_nom / r_data:.3g} μm would make them match) or set "
                   f"outer_radius_um/mask_radius_um to the fibres' radius")
+        d_vox = 2 * r_nom / vs
+        if d_vox < SMALL_FIBRE_VOX and params.min_seed_correlation > 70 and stats["seeds"] > 0:
+            _warn(out_warn, f"the fibres are only ~{d_vox:.1f} voxels across (template radius "
+                  f"{r_nom:g} μm at {vs:g} μm): their correlation is noisier and fibres touching "
+                  f"others may not reach min_seed_correlation={params.min_seed_correlation:g}; "
+                  f"min_seed_correlation=70 recovers them on the phantoms (benchmarks/bench_track.py part D)")
         if stats["seeds"] == 0:
             _warn(out_warn, f"no candidate reached min_seed_correlation={params.min_seed_correlation:g} "
                   f"(best correlation {stats['best_correlation']:.1f}): no lines traced; lower "

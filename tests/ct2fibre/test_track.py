@@ -167,10 +167,15 @@ def test_small_fibres_4px_are_tracked():
 
     vs = 2.5  # 10 μm fibres: 4 voxels per diameter
     ph = make_phantom("tiny", seed=3, voxel_um=vs, n_slices=96, width_px=48, height_px=48, psf_sigma_px=0.7)
-    res = track_fibres(ph.volume, voxel_um=vs, params=TrackParams(min_length_um=50.0))
-    s = score_tracks(res.fibres, [f for f in ph.fibres if f.curved_length_um >= 60.0])
+    with pytest.warns(TrackWarning, match="min_seed_correlation=70"):
+        res = track_fibres(ph.volume, voxel_um=vs, params=TrackParams(min_length_um=50.0))
+    long_truth = [f for f in ph.fibres if f.curved_length_um >= 60.0]
+    s = score_tracks(res.fibres, long_truth)
     assert s.recall >= 0.8 and s.rms_um <= 0.5 * vs, s
     assert score_tracks(res.fibres, ph.fibres).precision >= 0.98
+    res = track_fibres(ph.volume, voxel_um=vs, params=TrackParams(min_length_um=50.0, min_seed_correlation=70.0))
+    s = score_tracks(res.fibres, long_truth)
+    assert s.recall >= 0.95 and s.rms_um <= 0.5 * vs, s
 
 
 def test_staple_ends_found_and_not_merged():
