@@ -368,7 +368,8 @@ class _Engine:
     def axial_map(self, M: np.ndarray) -> np.ndarray:
         """Correlation (−1..1) of the short z-aligned cylinder (``w0`` slices) at every voxel."""
         out = self._buffer("axial", M.shape[1:])
-        K._axial_corr(M, self.face_constants(*M.shape[2:]), self.w0, out)
+        K._axial_corr(M, self.face_constants(*M.shape[2:]), self.kt.shape[0] // 2, self.n1, self.st1, self.st21,
+                      self.w0, out)
         return out
 
     def peaks(self, C: np.ndarray, z_lo: int, z_hi: int, thresh: float):

@@ -321,23 +321,28 @@ def _corr_direct(V, pz, py, px, offs, tw, ww, coarse, nb_start, nb_idx, out_c, o
         out_d[i] = bi
 
 
+@njit(cache=True, inline="always", fastmath=_FAST, error_model="numpy")
+def _face_pearson(sa, sb, sq, cnt, g0, g1, g2, gmin):
+    """Correlation with the per-slice sums g0, g1, g2 of the clipped disc (0 below gmin inside)."""
+    if g0 < gmin:
+        return 0.0
+    return _pearson(sa, sb, sq, cnt * g0, cnt * g1, cnt * g2)
+
+
 @njit(parallel=True, cache=True, fastmath=_FAST, error_model="numpy")
-def _axial_corr(M, G, w, out):
+def _axial_corr(M, G, R, n1, st1, st21, w, out):
     """Correlation of a z-aligned cylinder of ``w`` slices (odd) centred at every voxel.
 
     M : (3, Z, Y, X) maps; G : (3, Y, X) in-slice template constants (Σm, Σmt,
-    Σmt²/m of the disc clipped to the slice); out : (Z, Y, X) float32. Near the
+    Σmt²/m of the disc clipped to the slice), read within the disc radius R of
+    the x-y faces (n1, st1, st21 elsewhere); out : (Z, Y, X) float32. Near the
     z faces the cylinder is truncated to the slices present, near the x-y faces
     the disc is clipped (0 where less than :data:`MIN_INSIDE` of it is inside). Running sums along z, one
     image row at a time (contiguous in x): O(voxels).
     """
     Z, Y, X = M.shape[1], M.shape[2], M.shape[3]
     h = w // 2
-    gmax = 0.0
-    for y in range(Y):
-        for x in range(X):
-            gmax = max(gmax, G[0, y, x])
-    gmin = MIN_INSIDE * gmax
+    gmin = MIN_INSIDE * n1
     for y in prange(Y):
         sa = np.zeros(X)
         sb = np.zeros(X)
@@ -364,9 +369,20 @@ def _axial_corr(M, G, w, out):
                     sb[x] -= M[1, rem, y, x]
                     sq[x] -= M[2, rem, y, x]
                 cnt -= 1
-            for x in range(X):
-                if G[0, y, x] < gmin:
-                    out[z, y, x] = 0.0
-                else:
-                    out[z, y, x] = _pearson(sa[x], sb[x], sq[x], cnt * G[0, y, x], cnt * G[1, y, x],
-                                            cnt * G[2, y, x])
+            # interior columns with the constants (a branch-free, vectorisable loop), the
+            # columns and rows within R of a face with the clipped disc's sums
+            if y < R or y >= Y - R or 2 * R > X:
+                xa = X
+                xb = X
+            else:
+                xa = R
+                xb = X - R
+            cn = cnt * n1
+            ct = cnt * st1
+            ct2 = cnt * st21
+            for x in range(xa, xb):
+                out[z, y, x] = _pearson(sa[x], sb[x], sq[x], cn, ct, ct2)
+            for x in range(0, xa):
+                out[z, y, x] = _face_pearson(sa[x], sb[x], sq[x], cnt, G[0, y, x], G[1, y, x], G[2, y, x], gmin)
+            for x in range(xb, X):
+                out[z, y, x] = _face_pearson(sa[x], sb[x], sq[x], cnt, G[0, y, x], G[1, y, x], G[2, y, x], gmin)
