@@ -227,14 +227,15 @@ def part_g(args):
     print(f"\nG. fibres cut by the x-y faces (ring-spun crop {args.slices} slices x 200^2 px, seed 1: the faces "
           f"cut the yarn; cut = truth axis within one radius of a face; face recall over samples with the axis "
           f"inside and within one radius of the face; outside = truth length with the axis outside the faces, "
-          f"out of scope)")
+          f"out of scope; rec in = recall over the truth with the axis inside)")
     print(f"{'case':<28} {'truth':>5} {'cut':>4} {'face rec':>8} {'outside':>7} {'recall':>6} {'prec':>6} "
-          f"{'RMS vx':>6} {'wall s':>7} {'cpu s':>6}")
+          f"{'rec in':>6} {'RMS vx':>6} {'wall s':>7} {'cpu s':>6}")
     ph = make_phantom("ring-spun", seed=1, n_slices=args.slices, width_px=200, height_px=200)
     tracks, wall, cpu = ours(ph, TrackParams(min_length_um=args.min_length))
     s = score_tracks(tracks, ph.fibres, bounds_um=_bounds(ph))
     print(f"{'ct2fibre.track':<28} {s.n_truth:5d} {s.n_face_cut:4d} {s.face_cut_recall:8.3f} {s.outside_share:7.3f} "
-          f"{s.recall:6.3f} {s.precision:6.3f} {s.rms_um / ph.voxel_um:6.3f} {wall:7.2f} {cpu:6.2f}", flush=True)
+          f"{s.recall:6.3f} {s.precision:6.3f} {s.recall_inside:6.3f} {s.rms_um / ph.voxel_um:6.3f} {wall:7.2f} "
+          f"{cpu:6.2f}", flush=True)
 
 
 def main(argv=None):

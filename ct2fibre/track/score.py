@@ -26,7 +26,8 @@ With ``r`` the truth fibre's radius:
   (also included in ``recall``); ``outside_share``: share of the truth length
   whose axis lies outside the x-y faces (at most half the section visible:
   out of scope for the tracker, whose centres lie inside the volume; included
-  in ``recall``).
+  in ``recall``); ``recall_inside``: recall over the truth samples whose axis
+  lies inside the x-y faces.
 """
 
 from __future__ import annotations
@@ -61,6 +62,7 @@ class Score:
     n_face_cut: int = 0
     face_cut_recall: float = float("nan")
     outside_share: float = 0.0
+    recall_inside: float = float("nan")
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -200,7 +202,7 @@ def score_tracks(tracks: list[Fibre], truth: list[Fibre], *, spacing_um: float =
     merges = int(sum(1 for v in per_track.values() if v >= 2))
     # free ends
     n_free, found, errs = 0, 0, []
-    n_cut, cut_recall, outside = 0, float("nan"), 0.0
+    n_cut, cut_recall, outside, recall_in = 0, float("nan"), 0.0, float("nan")
     if bounds_um is not None:
         b = np.asarray(bounds_um, np.float64).reshape(3, 2)
         # fibres cut by an x or y face: axis within the fibre's radius of it
@@ -211,6 +213,7 @@ def score_tracks(tracks: list[Fibre], truth: list[Fibre], *, spacing_um: float =
         if cut.any():
             cut_recall = float(matched[cut].mean())
         outside = float(np.mean(face_d < 0))
+        recall_in = float(matched[face_d >= 0].mean()) if np.any(face_d >= 0) else float("nan")
         ends_k = [(f.points_um[0], f.points_um[-1]) for f in tracks]
         for i, f in enumerate(truth):
             r = float(np.nanmean(f.radius_um)) if f.radius_um is not None else default_radius_um
@@ -229,5 +232,5 @@ def score_tracks(tracks: list[Fibre], truth: list[Fibre], *, spacing_um: float =
         recall, precision, rms, float(np.mean(comp)), float(np.mean(frag)) if frag else 0.0, merges,
         n_truth, n_tracks, n_free, (found / n_free) if n_free else float("nan"),
         float(np.mean(errs)) if errs else float("nan"),
-        float(np.median(errs)) if errs else float("nan"), n_cut, cut_recall, outside,
+        float(np.median(errs)) if errs else float("nan"), n_cut, cut_recall, outside, recall_in,
     )

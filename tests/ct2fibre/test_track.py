@@ -203,6 +203,9 @@ def test_score_counts_fibres_cut_by_a_face():
     assert s.n_face_cut == 1 and s.face_cut_recall == 0.0 and abs(s.recall - 0.5) < 0.02, s
     s = score_tracks([inner, cut], [inner, cut], bounds_um=b)
     assert s.n_face_cut == 1 and s.face_cut_recall == 1.0, s
+    outside = Fibre(3, np.column_stack([np.full(11, -3.0), np.full(11, 30.0), z]), radius_um=np.full(11, 5.0))
+    s = score_tracks([inner, cut], [inner, cut, outside], bounds_um=b)
+    assert s.n_face_cut == 2 and abs(s.outside_share - 1 / 3) < 0.02 and s.recall_inside == 1.0, s
 
 
 @pytest.mark.parametrize("gap_vox", [7, 4, 2, 0])
