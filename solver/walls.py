@@ -18,12 +18,16 @@ import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
+import logging
+
 import numpy as np
 
 from ._kernels import contact_walls as _kw
 from .contact import _input_error, _positive, default_stiffness, system_arrays
 
 __all__ = ["RigidPlane", "RigidCylinder", "RigidSurface"]
+
+logger = logging.getLogger(__name__)
 
 
 def _vec3(name: str, v: Any) -> np.ndarray:
@@ -98,8 +102,24 @@ class RigidSurface:
         self._slip = np.zeros(k, np.bool_)
         self._fn = np.zeros(k)
         self._ft = np.zeros((k, 3))
+        self._fd = np.zeros((k, 3))  # normal damping force per node of the last step [N]
         self._e = np.zeros(4)  # elastic (now), damping, friction, motion input (cumulative)
         self._n_nodes = n
+        # initial overclosure: stored at t = 0 (the integrator books it as initial energy); the
+        # evaluation at rest leaves no history behind
+        x0 = np.array(a["x0"], np.float64)
+        fn0 = np.zeros(k)
+        self._e[0] = _kw._wall_forces(
+            x0, np.zeros_like(x0), nodes, self._nr, self._m, self._kind, self.position(0.0), self.direction,
+            self.radius_m, np.zeros(3), self.stiffness_N_m, self.tangential_stiffness_N_m, self.damping_ratio,
+            self.friction, 0.0, np.zeros((k, 3)), np.zeros(k, np.bool_), np.zeros_like(x0), fn0,
+            np.zeros((k, 3)), np.zeros((k, 3)))[0]
+        depth = fn0 / self.stiffness_N_m
+        deep = depth > 1e-6 * self._nr  # beyond round-off of the positions
+        self.initial_overclosures = {"count": int(deep.sum()), "max_depth_m": float(depth.max()) if k else 0.0}
+        if deep.any():
+            logger.warning("%s: %d node(s) initially overclosed, deepest %.3g m: %.3g J stored at t = 0",
+                           self.name, deep.sum(), depth.max(), self._e[0])
 
     def add_forces(self, t: float, dt: float, x: np.ndarray, v: np.ndarray, f: np.ndarray,
                    m: np.ndarray) -> None:
@@ -111,16 +131,19 @@ class RigidSurface:
         else:
             vel = self.velocity
         tgt = f if (f.dtype == np.float64 and f.flags.c_contiguous) else np.zeros(f.shape)
+        vel = np.ascontiguousarray(vel, np.float64)
+        # second half of the previous step's motion work, at this step's surface velocity
+        w_prev = -0.5 * float(dt) * float(self.reaction_force_N @ vel)
         e_el, e_d, e_f, w_in, fx, fy, fz = _kw._wall_forces(
             x, v, self._nodes, self._nr, self._m, self._kind, p, self.direction, self.radius_m,
-            np.ascontiguousarray(vel, np.float64), self.stiffness_N_m, self.tangential_stiffness_N_m,
-            self.damping_ratio, self.friction, float(dt), self._ut, self._slip, tgt, self._fn, self._ft)
+            vel, self.stiffness_N_m, self.tangential_stiffness_N_m,
+            self.damping_ratio, self.friction, float(dt), self._ut, self._slip, tgt, self._fn, self._ft, self._fd)
         if tgt is not f:
             f += tgt
         self._e[0] = e_el
         self._e[1] += e_d
         self._e[2] += e_f
-        self._e[3] += w_in
+        self._e[3] += w_in + w_prev
         self.reaction_force_N = -np.array([fx, fy, fz])
 
     def stable_dt(self) -> float:
@@ -143,12 +166,19 @@ class RigidSurface:
                 "reaction_force_N": self.reaction_force_N.copy()}
 
     def get_state(self) -> dict:
-        return {"ut": self._ut.copy(), "slip": self._slip.copy(), "e": self._e.copy()}
+        return {"ut": self._ut.copy(), "slip": self._slip.copy(), "e": self._e.copy(),
+                "fn": self._fn.copy(), "ft": self._ft.copy(), "fd": self._fd.copy(),
+                "reaction_force_N": self.reaction_force_N.copy()}
 
     def set_state(self, d: dict) -> None:
         self._ut[:] = d["ut"]
         self._slip[:] = d["slip"]
         self._e[:] = d["e"]
+        if "fd" in d:  # checkpoints written before the centred damping and friction work lack them
+            self._fn[:] = d["fn"]
+            self._ft[:] = d["ft"]
+            self._fd[:] = d["fd"]
+            self.reaction_force_N = np.asarray(d["reaction_force_N"], np.float64).copy()
 
 
 class RigidPlane(RigidSurface):
@@ -164,6 +194,12 @@ class RigidPlane(RigidSurface):
     stiffness_N_m, penalty_scale, tangential_ratio, damping_ratio : as in
         :class:`solver.contact.BeamContact`.
     name : str, default "plane" (prefix of the energy keys).
+
+    Attributes
+    ----------
+    initial_overclosures : dict
+        ``{"count": int, "max_depth_m": float}`` of nodes inside the surface at :meth:`prepare`
+        (their elastic energy is stored at t = 0 and booked as initial energy).
 
     Examples
     --------

@@ -19,7 +19,7 @@ CYLINDER_INSIDE = 2
 @njit(cache=True)
 def _wall_forces(
     x, v, nodes, node_radius, node_mass, kind, p, a, cyl_radius, wall_vel,
-    kn, kt, zeta, mu, dt, ut, slip, f, out_fn, out_ft,
+    kn, kt, zeta, mu, dt, ut, slip, f, out_fn, out_ft, out_fd,
 ):
     """Penalty + friction forces of one rigid surface on a set of nodes.
 
@@ -34,13 +34,19 @@ def _wall_forces(
     mu : friction coefficient; dt : time step [s].
     ut : (M, 3) tangential spring history [m]; slip : (M,) bool (both updated in place).
     f : (N, 3) forces [N], added to in place.
-    out_fn : (M,) normal force [N]; out_ft : (M, 3) friction force [N] on each node.
+    out_fn : (M,) normal force [N]; out_ft, out_fd : (M, 3) friction and normal damping force
+        [N] on each node. On entry they hold the previous step's forces, whose second half of
+        work is booked here with this step's velocities; on return this step's.
 
     Returns
     -------
     (elastic_J, damping_J, friction_J, wall_input_J, fx, fy, fz) — stored energy
     now, this step's dissipation and work put in by the surface's motion, and the
     total force [N] on the nodes (the reaction on the surface is its negative).
+    Dissipation and motion work are centred like the integrator's work of a force,
+    ``F_n . (x_{n+1} - x_{n-1}) / 2``: half with ``v_{n-1/2}`` (this call's ``v`` and
+    ``wall_vel``) and half with ``v_{n+1/2}`` at the next call (the caller adds the motion
+    part of that half from the total force it returned). As in beam-beam contact.
     """
     e_el = 0.0
     e_d = 0.0
@@ -51,6 +57,12 @@ def _wall_forces(
     fsz = 0.0
     for q in range(nodes.shape[0]):
         n = nodes[q]
+        # second half of the previous step's damping and friction work, at v_{n+1/2}
+        vx = v[n, 0] - wall_vel[0]
+        vy = v[n, 1] - wall_vel[1]
+        vz = v[n, 2] - wall_vel[2]
+        e_d += -0.5 * (out_fd[q, 0] * vx + out_fd[q, 1] * vy + out_fd[q, 2] * vz) * dt
+        e_f += -0.5 * (out_ft[q, 0] * vx + out_ft[q, 1] * vy + out_ft[q, 2] * vz) * dt
         rx = x[n, 0] - p[0]
         ry = x[n, 1] - p[1]
         rz = x[n, 2] - p[2]
@@ -67,6 +79,9 @@ def _wall_forces(
             rho = np.sqrt(rx * rx + ry * ry + rz * rz)
             if rho <= 0.0:
                 out_fn[q] = 0.0
+                for d in range(3):
+                    out_ft[q, d] = 0.0
+                    out_fd[q, d] = 0.0
                 continue
             nx = rx / rho
             ny = ry / rho
@@ -79,18 +94,19 @@ def _wall_forces(
                 ny = -ny
                 nz = -nz
         if gap >= 0.0:
+            e_f += 0.5 * kt * (ut[q, 0] ** 2 + ut[q, 1] ** 2 + ut[q, 2] ** 2)  # stick spring released
             out_fn[q] = 0.0
             out_ft[q, 0] = 0.0
             out_ft[q, 1] = 0.0
             out_ft[q, 2] = 0.0
+            out_fd[q, 0] = 0.0
+            out_fd[q, 1] = 0.0
+            out_fd[q, 2] = 0.0
             ut[q, 0] = 0.0
             ut[q, 1] = 0.0
             ut[q, 2] = 0.0
             slip[q] = False
             continue
-        vx = v[n, 0] - wall_vel[0]
-        vy = v[n, 1] - wall_vel[1]
-        vz = v[n, 2] - wall_vel[2]
         vn = vx * nx + vy * ny + vz * nz
         c = 2.0 * zeta * np.sqrt(kn * node_mass[q])
         f_el = -kn * gap
@@ -100,8 +116,11 @@ def _wall_forces(
             f_dm = -f_el
             fn = 0.0
         e_el += 0.5 * kn * gap * gap
-        e_d += -f_dm * vn * dt
+        e_d += -0.5 * f_dm * vn * dt
         out_fn[q] = fn
+        out_fd[q, 0] = f_dm * nx
+        out_fd[q, 1] = f_dm * ny
+        out_fd[q, 2] = f_dm * nz
         # friction
         vtx = vx - vn * nx
         vty = vy - vn * ny
@@ -121,7 +140,7 @@ def _wall_forces(
             ct = 2.0 * zeta * np.sqrt(kt * node_mass[q])
             ftx, fty, ftz, ux, uy, uz, slip[q] = _coulomb(ux, uy, uz, vtx, vty, vtz, kt, ct, mu * fn)
             e_new = 0.5 * kt * (ux * ux + uy * uy + uz * uz)
-            e_f += -(ftx * vtx + fty * vty + ftz * vtz) * dt - (e_new - e_old)
+            e_f += -0.5 * (ftx * vtx + fty * vty + ftz * vtz) * dt - (e_new - e_old)
             e_el += e_new
         else:
             ux = 0.0
@@ -142,5 +161,5 @@ def _wall_forces(
         fsx += gx
         fsy += gy
         fsz += gz
-        w_in += (gx * wall_vel[0] + gy * wall_vel[1] + gz * wall_vel[2]) * dt
+        w_in += 0.5 * (gx * wall_vel[0] + gy * wall_vel[1] + gz * wall_vel[2]) * dt
     return e_el, e_d, e_f, w_in, fsx, fsy, fsz

@@ -93,3 +93,30 @@ def test_wall_bad_inputs():
     x0, el = fibre_over_floor(R)
     with pytest.raises(InputError, match="nodes"):
         w.prepare(make_system(x0, el), np.ones(5))
+
+
+def drag_over_floor(mu, z0, zeta=0.1):
+    """A fibre pressed onto a frictional floor by nodal loads and dragged 30 um by one end."""
+    from solver import BeamSystem, Material, NodalLoad, ReferencePoint, Simulation, SmoothRamp
+
+    n = 10
+    x0 = np.c_[np.linspace(0, 100e-6, n + 1), np.zeros(n + 1), np.full(n + 1, z0)]
+    s = BeamSystem.from_arrays(x0, np.c_[np.arange(n), np.arange(1, n + 1)], R, Material.pet())
+    w = RigidPlane((0, 0, 0), (0, 0, 1), friction=mu, damping_ratio=zeta, name="floor")
+    bcs = [NodalLoad(np.arange(1, n + 1), force_N=(0, 0, -2e-4)),
+           ReferencePoint([0], displacement=SmoothRamp((30e-6, 0, 0), 4e-5))]
+    sim = Simulation(s, bcs, [w], mass_scaling=30.0, energy_tolerance=1e9)
+    sim.run(4e-5, n_records=10)
+    return sim.energies(), w.stiffness_N_m
+
+
+@pytest.mark.parametrize("z0,zeta,tol", [(R, 0.1, 1e-7), (R - 0.1e-6, 0.1, 1e-3), (R - 0.1e-6, 0.0, 5e-3)])
+def test_sliding_on_a_frictional_floor_closes_the_energy_balance(z0, zeta, tol):
+    # damping and friction work centred at v_{n-1/2} and v_{n+1/2} (as the integrator's work of a
+    # force), initial overclosure booked at t = 0, released stick springs booked as dissipation.
+    # Before (work at v_{n-1/2} only, overclosure and releases not booked): 4.4e-5, 2.4e-2, 3.5e-2.
+    e, kn = drag_over_floor(0.3, z0, zeta)
+    assert e["floor_friction_J"] > 0.9 * e["external_work_J"]  # the drag is mostly friction
+    assert e["energy_balance_error"] < tol
+    if z0 < R:
+        assert e["initial_J"] == pytest.approx(11 * 0.5 * kn * 0.1e-6**2, rel=1e-9)  # 11 nodes overclosed
