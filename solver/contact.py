@@ -22,7 +22,8 @@ Model
   near the node count as one, the deeper, while their feet lie within a quarter
   element of the node, and as two, a line contact, beyond), or ``"groups"``: each element keeps, per partner
   fibre chain, the pair of smallest gap with weight 1/2, seen from both sides (energy
-  ``sum_groups (k_n/4) min(g, 0)^2``). A minimum of continuous gaps is continuous,
+  ``sum_groups (k_n/4) min(g, 0)^2``; against a much coarser chain the fine side alone,
+  weight 1: :func:`group_side_weights`). A minimum of continuous gaps is continuous,
   so a contact never switches on or off at a finite depth where its closest point
   passes a node or a kink, or steps between nearly parallel chains: the contact
   force is conservative and the energy balance closes.
@@ -60,7 +61,7 @@ import numpy as np
 
 from ._kernels import contact as _k
 
-__all__ = ["BeamContact", "contact_radii"]
+__all__ = ["BeamContact", "contact_radii", "group_side_weights"]
 
 logger = logging.getLogger(__name__)
 
@@ -221,6 +222,38 @@ def contact_radii(radius_m: np.ndarray, chain: np.ndarray, mode: str = "fibre") 
     return out
 
 
+def group_side_weights(length_m: np.ndarray, radius_m: np.ndarray, chain: np.ndarray, n_chain: int,
+                       ratio: float = 2.0) -> np.ndarray:
+    """Weight of the group minimum seen from chain A against chain B, ``W[A, B]`` (``pairing="groups"``).
+
+    Each chain has a contact size, ``max(median element length, π · median radius)``: the
+    extent of one element's surface along and round it. Between chains whose sizes are
+    within ``ratio`` of each other the group potential is shared, 1/2 from each side; else
+    the finer chain's groups carry it all (1) and the coarser's none (0). A coarse element
+    (a thick core, a 4-element fibre) is touched at many places at once by a fine chain
+    wrapped round it, and the minimum over all those near-equal contacts would hop between
+    them, each hop a jump of force the integrator cannot follow (the capstan-fibre case
+    stopped on its energy check); from the fine side each element has one contact with the
+    coarse chain. ``W[A, B] + W[B, A] = 1``.
+
+    Parameters
+    ----------
+    length_m : (E,) element lengths [m]; radius_m : (E,) contact radii [m];
+    chain : (E,) int chain of each element; n_chain : number of chains;
+    ratio : size ratio beyond which only the finer side counts.
+
+    Returns
+    -------
+    (n_chain, n_chain) float64.
+    """
+    size = np.ones(n_chain)
+    for c in np.unique(chain):
+        sel = chain == c
+        size[c] = max(float(np.median(length_m[sel])), math.pi * float(np.median(radius_m[sel])))
+    q = size[:, None] / size[None, :]
+    return np.where(q * ratio < 1.0, 1.0, np.where(q > ratio, 0.0, 0.5))
+
+
 def _smooth_weight(t: float, ramp_s: float) -> float:
     """1 at t <= 0, smooth step down to 0 at t >= ramp_s (zero slope at both ends)."""
     if ramp_s <= 0.0:
@@ -271,11 +304,11 @@ class BeamContact:
         error of several % by 10 % strain). ``"groups"``: per element and partner chain the
         pair of smallest gap, from both sides with weight 1/2 — a continuous contact
         potential (conservative force, energy balance closes), but a contact at an element
-        node acts up to 1.5-2 times stiffer than between nodes, and a long element touching
-        many elements of one other chain (a thin fibre wrapped round a thick one) counts
-        them through one group whose minimum hops between near-equal contacts: the
-        capstan-fibre verification case stops there (energy error 5 %) with ``"groups"``
-        and passes with ``"nodes"``. Scenes (tracked yarns, bundles) use ``"groups"``.
+        node acts up to 1.5-2 times stiffer than between nodes. Against a much coarser chain
+        (a thick core a thin fibre wraps round) only the fine side's groups count
+        (:func:`group_side_weights`): one coarse element has many contacts at once, and
+        their single minimum would hop between them. Scenes (tracked yarns, bundles) use
+        ``"groups"``; the capstan-fibre verification case runs both.
     name : str, default "contact"
 
     Attributes
@@ -350,6 +383,7 @@ class BeamContact:
         self._nbr = a["nbr_node"]
         self._chain = a["chain"]
         self._n_chain = int(self._chain.max()) + 1 if self._chain.size else 1
+        self._side_weight = group_side_weights(a["length"], self._r, self._chain, self._n_chain)
         self._node_fibre = a["node_fibre"]
         n = a["x0"].shape[0]
         m = np.ascontiguousarray(node_mass_kg, np.float64)
@@ -383,8 +417,8 @@ class BeamContact:
         # initial overclosures: one force evaluation at rest (same pair rules as the steps)
         x0 = a["x0"]
         e_unit, _, _, _ = _k._pair_forces(
-            x0, np.zeros_like(x0), self._el, self._r, self._m, self._pairs, self._grp_a, self._grp_b, self._n_grp,
-            self._groups, self._drop, self._nbr, self._ut, self._slip, self._off, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0,
+            x0, np.zeros_like(x0), self._el, self._r, self._m, self._pairs, self._grp_a, self._grp_b, self._sw_a, self._sw_b,
+            self._n_grp, self._groups, self._drop, self._nbr, self._ut, self._slip, self._off, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0,
             0.0, self._p_fn, self._p_ft, self._p_n, self._p_s, self._p_t, self._p_gap, self._p_fd)
         over = self._p_fn > 0  # pairs that act (count, depth)
         under = self._p_gap < 0  # every overclosed pair: stress-free for "keep" and "ramp"
@@ -418,8 +452,8 @@ class BeamContact:
         else:
             w = 1.0
         e_el, e_d, e_f, e_o = _k._pair_forces(
-            x, v, self._el, self._r, self._m, self._pairs, self._grp_a, self._grp_b, self._n_grp,
-            self._groups, self._drop, self._nbr,
+            x, v, self._el, self._r, self._m, self._pairs, self._grp_a, self._grp_b, self._sw_a, self._sw_b,
+            self._n_grp, self._groups, self._drop, self._nbr,
             self._ut, self._slip, self._off, w, self._w_prev,
             self.stiffness_N_m, self.tangential_stiffness_N_m, self.damping_ratio,
             self.friction_static, self.friction, float(dt),
@@ -560,8 +594,11 @@ class BeamContact:
     def _alloc(self, p: int) -> None:
         if self._groups:
             self._grp_a, self._grp_b, self._n_grp = _k._pair_groups(self._pairs, self._chain, self._n_chain)
+            self._sw_a = self._side_weight[self._chain[self._pairs[:, 0]], self._chain[self._pairs[:, 1]]]
+            self._sw_b = 1.0 - self._sw_a
         else:  # the node rules never read the groups
             self._grp_a = self._grp_b = np.zeros(p, np.int64)
+            self._sw_a = self._sw_b = np.zeros(p)
             self._n_grp = 0
         self._ut = np.zeros((p, 3))
         self._slip = np.zeros(p, np.bool_)

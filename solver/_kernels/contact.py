@@ -478,7 +478,7 @@ def _provably_apart(k, i, j, g_ref, disp_el, radius, off, off_weight, off_weight
 
 @njit(cache=True)
 def _pair_forces(
-    x, v, elements, radius, node_mass, pairs, grp_a, grp_b, n_grp, use_groups, drop_end, nbr_node,
+    x, v, elements, radius, node_mass, pairs, grp_a, grp_b, sw_a, sw_b, n_grp, use_groups, drop_end, nbr_node,
     ut, slip, off, off_weight, off_weight_prev,
     kn, kt, zeta, mu_s, mu_k, dt,
     p_fn, p_ft, p_n, p_s, p_t, p_gap, p_fd, g_ref=None, disp_el=None,
@@ -487,7 +487,7 @@ def _pair_forces(
 
     Contact potential
     -----------------
-    ``sum over groups G of (1/2) (kn / 2) min_{k in G}(g_k, 0)^2``: a group is one element
+    ``sum over groups G of a_G (kn / 2) min_{k in G}(g_k, 0)^2``: a group is one element
     and one partner fibre chain, ``(e, C)``, and holds the candidate pairs of ``e`` with
     elements of ``C``; every pair belongs to two groups (one per side). Each group term is
     the minimum of continuous gaps, hence continuous while the closest point passes from
@@ -495,8 +495,12 @@ def _pair_forces(
     parallel chains): no contact switches on or off at a finite depth, so the force is
     conservative. Its gradient is the gradient of the minimising pair's gap at fixed
     closest-point parameters (envelope theorem), so each pair acts with the weight
-    ``w = 0.5 · (number of its groups it minimises)`` (0, 0.5 or 1). A contact at an
-    element node of one chain is counted by both elements there (up to ``1.5 kn``).
+    ``w = sum of a_G over the groups it minimises``. The side weight ``a_G`` (``sw_a``, ``sw_b``)
+    is constant per group: 1/2 from both sides between chains of similar element lengths,
+    1 from the finer and 0 from the coarser side otherwise (a coarse element touches many
+    elements of a fine chain at once: one minimum over them would hop between near-equal
+    line-contact points). A contact at an element node of one chain is counted by both
+    elements there (up to ``1.5 kn``).
 
     Parameters
     ----------
@@ -505,6 +509,7 @@ def _pair_forces(
     pairs : (P, 2) int64 candidate pairs.
     grp_a, grp_b : (P,) int64 — group of each pair seen from element i (partner chain of j)
         and from element j (partner chain of i), ids in ``0 .. n_grp - 1``.
+    sw_a, sw_b : (P,) float64 — side weights ``a_G`` of those two groups (``sw_a + sw_b = 1``).
     use_groups : bool — True: the group-minimum potential above; False: the node rules
         (weight 1 or 0): a contact clamped to a shared node is kept by one element only
         (``drop_end``, ``nbr_node``: see :func:`_drop_clamped`) and of two minima at a concave
@@ -640,9 +645,9 @@ def _pair_forces(
                 garg[g] = k
     for k in range(n_p):
         if use_groups and garg[grp_a[k]] == k:
-            w[k] += 0.5
+            w[k] += sw_a[k]
         if use_groups and garg[grp_b[k]] == k:
-            w[k] += 0.5
+            w[k] += sw_b[k]
         e_off += w[k] * p_fn[k]  # ramp-out work of the group terms this pair carries
     # --- pass 3: forces of the pairs that minimise a group and penetrate
     e_el = 0.0

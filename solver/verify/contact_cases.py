@@ -56,7 +56,7 @@ def _chain_elements(n_nodes, offset=0):
 # ------------------------------------------------------------------ capstan
 def capstan_case(theta_rad: float, mu: float, *, partner: str = "rigid", elements_per_turn: int = 48,
                  fibre_radius_m: float = 0.2e-6, cylinder_radius_m: float = 1e-3, strain: float = 0.02,
-                 n_transits: float | None = None) -> dict:
+                 n_transits: float | None = None, pairing: str = "nodes") -> dict:
     """Run one capstan case; returns the measured and exact T2/T1 and the relative error.
 
     Parameters
@@ -67,6 +67,7 @@ def capstan_case(theta_rad: float, mu: float, *, partner: str = "rigid", element
     elements_per_turn : arc discretisation (ln(T2/T1) errs by ~ (2π/n)^2 / 12).
     strain : axial strain of the pulled end at slip.
     n_transits : duration of the run in axial wave transits of the fibre (default 100).
+    pairing : ``BeamContact`` pairing with ``partner="fibre"`` (``"nodes"`` or ``"groups"``).
 
     Notes
     -----
@@ -112,7 +113,7 @@ def capstan_case(theta_rad: float, mu: float, *, partner: str = "rigid", element
         from solver import FixedNodes
 
         bcs_extra.append(FixedNodes(np.arange(n, n + 5)))
-        providers.append(BeamContact(friction=mu, damping_ratio=1.0))
+        providers.append(BeamContact(friction=mu, damping_ratio=1.0, pairing=pairing))
     elif partner == "rigid":
         providers.append(RigidCylinder((0, 0, 0), (0, 0, 1), Rc, friction=mu, nodes=np.arange(n), damping_ratio=1.0))
     else:
@@ -169,14 +170,18 @@ def _capstan(partner, quick):
     grid = ([(np.pi, 0.3), (4 * np.pi, 0.1)] if quick else
             [(th, mu) for th in (np.pi / 2, np.pi, 2 * np.pi, 4 * np.pi) for mu in (0.1, 0.3, 0.5)])
     out = []
-    for th, mu in grid:
-        t0 = time.perf_counter()
-        r = capstan_case(th, mu, partner=partner)
-        out.append(_result(f"capstan-{partner}", r["error"], 0.02, t0, theta_rad=th, mu=mu,
-                           note=f"theta={th / np.pi:.2g}pi mu={mu:.1f} T2/T1={r['ratio']:.4g} exact {r['exact']:.4g}",
-                           value=r["ratio"],
-                           exact=r["exact"], backward_error=r["backward_error"],
-                           steps=r["steps"]))
+    # beam-beam contact: both pairings (the scenes use "groups", BeamContact defaults to "nodes")
+    for pairing in (("nodes", "groups") if partner == "fibre" else ("nodes",)):
+        for th, mu in grid:
+            t0 = time.perf_counter()
+            r = capstan_case(th, mu, partner=partner, pairing=pairing)
+            tag = f" {pairing}" if partner == "fibre" else ""
+            out.append(_result(f"capstan-{partner}", r["error"], 0.02, t0, theta_rad=th, mu=mu,
+                               note=(f"theta={th / np.pi:.2g}pi mu={mu:.1f}{tag} T2/T1={r['ratio']:.4g} "
+                                     f"exact {r['exact']:.4g}"),
+                               value=r["ratio"], exact=r["exact"], backward_error=r["backward_error"],
+                               steps=r["steps"], energy_balance_error=r["energy_balance_error"],
+                               **({"pairing": pairing} if partner == "fibre" else {})))
     return out
 
 

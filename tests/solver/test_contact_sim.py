@@ -181,3 +181,37 @@ def test_history_row_matches_outputs():
     assert last["nodes_in_contact"] == int(o["nodes_in_contact"])
     assert last["friction_dissipated_J"] == pytest.approx(c.energies()["friction_dissipated_J"])
     assert [r["friction_dissipated_J"] for r in rows] == sorted(r["friction_dissipated_J"] for r in rows)
+
+
+def test_capstan_fibre_runs_both_pairings():
+    rows = CASES["capstan-fibre"](True)
+    assert sorted({r["pairing"] for r in rows}) == ["groups", "nodes"]
+    for r in rows:
+        assert r["passed"], r
+        assert r["energy_balance_error"] < 1e-6, r
+
+
+def test_group_side_weights_fine_side_carries_a_coarse_partner():
+    from solver.contact import group_side_weights
+
+    length = np.array([1.0, 1.0, 1.5, 10.0, 10.0])
+    radius = np.full(5, 0.1)
+    w = group_side_weights(length, radius, np.array([0, 0, 1, 2, 2]), 3)
+    assert np.array_equal(w, [[0.5, 0.5, 1.0], [0.5, 0.5, 1.0], [0.0, 0.0, 0.5]])
+    assert np.array_equal(w + w.T, np.ones((3, 3)))
+    # a thick core with short elements is coarse too: its circumference counts (pi r)
+    w = group_side_weights(np.array([1.0, 1.0]), np.array([0.1, 5.0]), np.array([0, 1]), 2)
+    assert w[0, 1] == 1.0 and w[1, 0] == 0.0
+
+
+def test_capstan_fibre_groups_with_shared_weights_breaks_the_balance(monkeypatch):
+    # the diagnosis: with weight 1/2 from the core's side, the core element's one group minimum
+    # hops between the ~25 near-equal contacts of the wrapped fibre: the energy check stops the run
+    from solver import contact
+    from solver.verify.contact_cases import capstan_case
+
+    monkeypatch.setattr(contact, "group_side_weights", lambda length, r, chain, n: np.full((n, n), 0.5))
+    with pytest.raises(SolverInstability, match="energy balance"):
+        capstan_case(np.pi, 0.3, partner="fibre", pairing="groups")
+    monkeypatch.undo()
+    assert capstan_case(np.pi, 0.3, partner="fibre", pairing="groups")["energy_balance_error"] < 1e-6
