@@ -309,6 +309,10 @@ class BeamContact:
         (:func:`group_side_weights`): one coarse element has many contacts at once, and
         their single minimum would hop between them. Scenes (tracked yarns, bundles) use
         ``"groups"``; the capstan-fibre verification case runs both.
+    parallel : bool, optional
+        Run the pair kernel on numba threads (same results). Default: as the beam kernels,
+        from ``solver.integrate.PARALLEL_MIN_ELEMENTS`` elements (threads stall on the
+        shared, oversubscribed cores below that).
     name : str, default "contact"
 
     Attributes
@@ -341,7 +345,8 @@ class BeamContact:
                  stiffness_N_m: float | None = None, tangential_ratio: float = 0.5,
                  damping_ratio: float = 0.1, exclusion_radii: float = 2.0,
                  overclosure: str = "report", overclosure_ramp_s: float | None = None,
-                 contact_radius: str = "fibre", pairing: str = "nodes", name: str = "contact") -> None:
+                 contact_radius: str = "fibre", pairing: str = "nodes", parallel: bool | None = None,
+                 name: str = "contact") -> None:
         self.friction = _positive("friction", friction, allow_zero=True)
         self.friction_static = (self.friction if friction_static is None
                                 else _positive("friction_static", friction_static, allow_zero=True))
@@ -367,6 +372,7 @@ class BeamContact:
             raise _input_error(f'pairing must be "nodes" or "groups", got {pairing!r}')
         self.pairing = pairing
         self._groups = pairing == "groups"
+        self.parallel = None if parallel is None else bool(parallel)
         self.name = str(name)
         self._prepared = False
 
@@ -375,6 +381,12 @@ class BeamContact:
         """Set up arrays, stiffness and the first pair list; detect initial overclosures."""
         a = system_arrays(system)
         self._el = a["elements"]
+        if self.parallel is None:
+            from .integrate import PARALLEL_MIN_ELEMENTS
+
+            self._par = self._el.shape[0] >= PARALLEL_MIN_ELEMENTS
+        else:
+            self._par = self.parallel
         self._r = contact_radii(a["radius"], a["chain"], self.contact_radius)
         self._fibre = a["fibre"]
         self._s_lo = a["s_lo"]
@@ -404,8 +416,7 @@ class BeamContact:
         self._e_fric = 0.0
         self._e_off = 0.0
         self._w_prev = 1.0
-        self._fd_nodes = np.zeros((n, 3))  # nodal damping / friction forces of the last step [N]
-        self._ft_nodes = np.zeros((n, 3))
+        self._legacy_nodes = None  # (fd, ft) nodal forces of a checkpoint from before per-pair booking
         self._pairs = np.empty((0, 2), np.int64)
         self._node_disp = np.zeros(n)  # scratch: node displacements since the last pair-list build [m]
         self._disp_el = np.zeros(self._el.shape[0])  # largest node displacement per element [m]
@@ -416,10 +427,12 @@ class BeamContact:
         self._rebuild(np.array(a["x0"], np.float64))
         # initial overclosures: one force evaluation at rest (same pair rules as the steps)
         x0 = a["x0"]
+        self._disp_el[:] = 0.0
         e_unit, _, _, _ = _k._pair_forces(
-            x0, np.zeros_like(x0), self._el, self._r, self._m, self._pairs, self._grp_a, self._grp_b, self._sw_a, self._sw_b,
-            self._n_grp, self._groups, self._drop, self._nbr, self._ut, self._slip, self._off, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0,
-            0.0, self._p_fn, self._p_ft, self._p_n, self._p_s, self._p_t, self._p_gap, self._p_fd)
+            x0, np.zeros_like(x0), self._el, self._r, self._m, self._pairs, self._grp_a, self._grp_b, self._sw_a,
+            self._sw_b, self._n_grp, self._groups, self._drop, self._nbr, self._ut, self._slip, self._off,
+            1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, self._p_fn, self._p_ft, self._p_n, self._p_s, self._p_t, self._p_gap, self._p_fd,
+            self._g_ref, self._disp_el, self._work)
         over = self._p_fn > 0  # pairs that act (count, depth)
         under = self._p_gap < 0  # every overclosed pair: stress-free for "keep" and "ramp"
         gap = self._p_gap.copy()
@@ -443,27 +456,34 @@ class BeamContact:
         x = np.ascontiguousarray(x, np.float64)
         v = np.ascontiguousarray(v, np.float64)
         t0 = time.perf_counter()
+        e_d = e_f = 0.0
+        if self._legacy_nodes is not None:
+            e_d -= 0.5 * float(dt) * _k._power(self._legacy_nodes[0], v)
+            e_f -= 0.5 * float(dt) * _k._power(self._legacy_nodes[1], v)
+            self._legacy_nodes = None
         if _k._element_displacements(x, self._x_ref, self._el, self._node_disp,
                                      self._disp_el) > (0.5 * self._skin) ** 2:
+            # the last step's second half of damping and friction work, before its pairs go
+            pd, pf = _k._pending_work(self._el, self._pairs, v, self._p_fd, self._p_ft, self._p_n,
+                                      self._p_s, self._p_t, float(dt))
+            e_d += pd
+            e_f += pf
             self._rebuild(x)
         t1 = time.perf_counter()
         if self.overclosure == "ramp":
             w = _smooth_weight(float(t), self.overclosure_ramp_s)
         else:
             w = 1.0
-        e_el, e_d, e_f, e_o = _k._pair_forces(
+        e_el, e_d1, e_f1, e_o = (_k._pair_forces_par if self._par else _k._pair_forces)(
             x, v, self._el, self._r, self._m, self._pairs, self._grp_a, self._grp_b, self._sw_a, self._sw_b,
             self._n_grp, self._groups, self._drop, self._nbr,
             self._ut, self._slip, self._off, w, self._w_prev,
             self.stiffness_N_m, self.tangential_stiffness_N_m, self.damping_ratio,
             self.friction_static, self.friction, float(dt),
             self._p_fn, self._p_ft, self._p_n, self._p_s, self._p_t, self._p_gap, self._p_fd,
-            self._g_ref, self._disp_el)  # pairs provably apart since the build are skipped
-        # second half of the previous step's damping and friction work, with v = v_{n-1/2}
-        e_d += -0.5 * float(dt) * _k._power(self._fd_nodes, v)
-        e_f += -0.5 * float(dt) * _k._power(self._ft_nodes, v)
-        _k._scatter_damping_friction(self._el, self._pairs, self._p_fd, self._p_ft, self._p_n, self._p_s,
-                                     self._p_t, self._fd_nodes, self._ft_nodes)
+            self._g_ref, self._disp_el, self._work)  # pairs provably apart since the build are skipped
+        e_d += e_d1  # this step's first half and the previous step's second half
+        e_f += e_f1
         self._w_prev = w
         self._e_el = e_el
         self._e_damp += e_d
@@ -557,7 +577,8 @@ class BeamContact:
                 "off": self._off.copy(), "x_ref": self._x_ref.copy(), "e_el": self._e_el,
                 "e_damp": self._e_damp, "e_fric": self._e_fric, "e_off": self._e_off,
                 "w_prev": self._w_prev, "n_rebuilds": self.n_rebuilds,
-                "fd_nodes": self._fd_nodes.copy(), "ft_nodes": self._ft_nodes.copy()}
+                "p_fd": self._p_fd.copy(), "p_ft": self._p_ft.copy(), "p_n": self._p_n.copy(),
+                "p_s": self._p_s.copy(), "p_t": self._p_t.copy()}
 
     def set_state(self, d: dict) -> None:
         """Restore :meth:`get_state` output (after :meth:`prepare` on the same system)."""
@@ -577,9 +598,11 @@ class BeamContact:
         self._e_off = float(d["e_off"])
         self._w_prev = float(d["w_prev"])
         self.n_rebuilds = int(d["n_rebuilds"])
-        if "fd_nodes" in d:  # checkpoints written before the centred damping work lack them
-            self._fd_nodes[:] = d["fd_nodes"]
-            self._ft_nodes[:] = d["ft_nodes"]
+        if "p_fd" in d:  # the last step's forces: the second half of their work is still to book
+            for key in ("p_fd", "p_ft", "p_n", "p_s", "p_t"):
+                getattr(self, "_" + key)[:] = d[key]
+        elif "fd_nodes" in d:  # checkpoints from before the per-pair booking keep nodal forces
+            self._legacy_nodes = (np.array(d["fd_nodes"], np.float64), np.array(d["ft_nodes"], np.float64))
 
     # ------------------------------------------------------------------ internals
     @property
@@ -611,6 +634,7 @@ class BeamContact:
         self._p_gap = np.full(p, np.nan)
         self._p_fd = np.zeros(p)
         self._g_ref = np.zeros(p)  # gaps at the last build [m] (filled by _rebuild / set_state)
+        self._work = np.empty((7, p))  # scratch of the pair kernel
         self.n_active = 0
 
     def _rebuild(self, x: np.ndarray) -> None:

@@ -476,12 +476,237 @@ def _provably_apart(k, i, j, g_ref, disp_el, radius, off, off_weight, off_weight
     return True
 
 
+@njit(cache=True, inline="always")
+def _prev_power(k, elements, pairs, v, p_fd, p_ft, p_n, p_s, p_t):
+    """Power of pair k's damping and of its friction force of the last evaluation at velocities v.
+
+    ``(P_d, P_f)`` [W]: the forces ``p_fd[k] n`` and ``p_ft[k]`` on element i (minus on j) at the
+    stored closest points against the relative velocity of those points, equal to the sum over
+    the four nodes of the scattered force times the node velocity.
+    """
+    fd = p_fd[k]
+    ftx = p_ft[k, 0]
+    fty = p_ft[k, 1]
+    ftz = p_ft[k, 2]
+    if fd == 0.0 and ftx == 0.0 and fty == 0.0 and ftz == 0.0:
+        return 0.0, 0.0
+    a0 = elements[pairs[k, 0], 0]
+    a1 = elements[pairs[k, 0], 1]
+    b0 = elements[pairs[k, 1], 0]
+    b1 = elements[pairs[k, 1], 1]
+    s = p_s[k]
+    t = p_t[k]
+    vx = (1.0 - s) * v[a0, 0] + s * v[a1, 0] - (1.0 - t) * v[b0, 0] - t * v[b1, 0]
+    vy = (1.0 - s) * v[a0, 1] + s * v[a1, 1] - (1.0 - t) * v[b0, 1] - t * v[b1, 1]
+    vz = (1.0 - s) * v[a0, 2] + s * v[a1, 2] - (1.0 - t) * v[b0, 2] - t * v[b1, 2]
+    return (fd * (p_n[k, 0] * vx + p_n[k, 1] * vy + p_n[k, 2] * vz),
+            ftx * vx + fty * vy + ftz * vz)
+
+
+@njit(cache=True)
+def _pending_work(elements, pairs, v, p_fd, p_ft, p_n, p_s, p_t, dt):
+    """Second half of the last step's damping and friction work at velocities v (see ``_pair_forces``).
+
+    Returns ``(damping_J, friction_J)``; used before a pair-list rebuild drops the pair arrays.
+    """
+    e_d = 0.0
+    e_f = 0.0
+    for k in range(pairs.shape[0]):
+        pd, pf = _prev_power(k, elements, pairs, v, p_fd, p_ft, p_n, p_s, p_t)
+        e_d -= 0.5 * dt * pd
+        e_f -= 0.5 * dt * pf
+    return e_d, e_f
+
+
+@njit(cache=True, inline="always")
+def _pass1(k, x, v, elements, radius, pairs, use_groups, drop_end, nbr_node, off, off_weight,
+          off_weight_prev, kn, dt, p_fn, p_ft, p_n, p_s, p_t, p_gap, p_fd, g_ref, disp_el, geff, w, q_d0,
+          q_f0):
+    """Pass 1 of :func:`_pair_forces` for pair k: the previous step's second half of work, closest
+    points, gap, normal, node-rule weight."""
+    w[k] = 0.0
+    pd, pf = _prev_power(k, elements, pairs, v, p_fd, p_ft, p_n, p_s, p_t)
+    q_d0[k] = -0.5 * dt * pd
+    q_f0[k] = -0.5 * dt * pf
+    i = pairs[k, 0]
+    j = pairs[k, 1]
+    if _provably_apart(k, i, j, g_ref, disp_el, radius, off, off_weight, off_weight_prev, p_gap, geff, p_fn):
+        return
+    a0 = elements[i, 0]
+    a1 = elements[i, 1]
+    b0 = elements[j, 0]
+    b1 = elements[j, 1]
+    s, t = _closest_params_idx(x, a0, a1, b0, b1)
+    if s < _SNAP:
+        s = 0.0
+    elif s > 1.0 - _SNAP:
+        s = 1.0
+    if t < _SNAP:
+        t = 0.0
+    elif t > 1.0 - _SNAP:
+        t = 1.0
+    p_s[k] = s
+    p_t[k] = t
+    cx = (x[a0, 0] + s * (x[a1, 0] - x[a0, 0])) - (x[b0, 0] + t * (x[b1, 0] - x[b0, 0]))
+    cy = (x[a0, 1] + s * (x[a1, 1] - x[a0, 1])) - (x[b0, 1] + t * (x[b1, 1] - x[b0, 1]))
+    cz = (x[a0, 2] + s * (x[a1, 2] - x[a0, 2])) - (x[b0, 2] + t * (x[b1, 2] - x[b0, 2]))
+    d = np.sqrt(cx * cx + cy * cy + cz * cz)
+    gap = d - radius[i] - radius[j]
+    g_prev = p_gap[k]  # gap at the previous step (NaN right after a rebuild)
+    if not np.isfinite(g_prev):
+        g_prev = gap
+    p_gap[k] = gap
+    geff[k] = gap - off[k] * off_weight
+    if off[k] != 0.0 and off_weight != off_weight_prev:
+        # energy the ramp-out of an initial overclosure puts in over the last step: the
+        # weight change at the old and new positions, averaged (second order, consistent
+        # with the integrator's trapezoidal work of the contact forces); weighted below
+        p_fn[k] = 0.25 * kn * (_neg2(gap - off[k] * off_weight) - _neg2(gap - off[k] * off_weight_prev)
+                               + _neg2(g_prev - off[k] * off_weight)
+                               - _neg2(g_prev - off[k] * off_weight_prev))
+    else:
+        p_fn[k] = 0.0
+    if geff[k] >= 0.0 and p_fn[k] == 0.0:
+        return  # apart, no ramp work: no force whatever its weight (pass 3 resets it), so
+        # neither the normal nor the node rules are needed (p_n stays stale)
+    if d > 1e-12 * (radius[i] + radius[j]):
+        nx = cx / d
+        ny = cy / d
+        nz = cz / d
+    else:  # centrelines intersect: normal perpendicular to both axes
+        ux = x[a1, 0] - x[a0, 0]
+        uy = x[a1, 1] - x[a0, 1]
+        uz = x[a1, 2] - x[a0, 2]
+        wx = x[b1, 0] - x[b0, 0]
+        wy = x[b1, 1] - x[b0, 1]
+        wz = x[b1, 2] - x[b0, 2]
+        nx = uy * wz - uz * wy
+        ny = uz * wx - ux * wz
+        nz = ux * wy - uy * wx
+        nn = np.sqrt(nx * nx + ny * ny + nz * nz)
+        if nn <= 0.0:  # parallel too: any perpendicular of u
+            if abs(ux) < abs(uy):
+                nx, ny, nz = 0.0, -uz, uy
+            else:
+                nx, ny, nz = -uz, 0.0, ux
+            nn = np.sqrt(nx * nx + ny * ny + nz * nz)
+        nx /= nn
+        ny /= nn
+        nz /= nn
+    p_n[k, 0] = nx
+    p_n[k, 1] = ny
+    p_n[k, 2] = nz
+    if not use_groups:
+        cix = x[a0, 0] + s * (x[a1, 0] - x[a0, 0])
+        ciy = x[a0, 1] + s * (x[a1, 1] - x[a0, 1])
+        ciz = x[a0, 2] + s * (x[a1, 2] - x[a0, 2])
+        cjx = cix - cx
+        cjy = ciy - cy
+        cjz = ciz - cz
+        dropped = False
+        if s == 0.0 or s == 1.0:
+            dropped = _drop_clamped(x, i, 0 if s == 0.0 else 1, elements, nbr_node, drop_end, cjx, cjy, cjz)
+        if not dropped and (t == 0.0 or t == 1.0):
+            dropped = _drop_clamped(x, j, 0 if t == 0.0 else 1, elements, nbr_node, drop_end, cix, ciy, ciz)
+        if not dropped and geff[k] < 0.0:
+            dropped = (_deeper_neighbour(x, i, s, elements, nbr_node, cjx, cjy, cjz, b0, b1, d)
+                       or _deeper_neighbour(x, j, t, elements, nbr_node, cix, ciy, ciz, a0, a1, d))
+        w[k] = 0.0 if dropped else 1.0
+
+
+
+@njit(cache=True, inline="always")
+def _pass3(k, v, elements, node_mass, pairs, ut, slip, kn, kt, zeta, mu_s, mu_k, dt, p_fn, p_ft, p_n, p_s,
+          p_t, p_fd, geff, w, q_d, q_f, q_e):
+    """Pass 3 of :func:`_pair_forces` for pair k: normal, damping and friction forces, energy terms."""
+    q_e[k] = 0.0
+    q_d[k] = 0.0
+    if w[k] == 0.0 or geff[k] >= 0.0:
+        q_f[k] = 0.5 * kt * (ut[k, 0] ** 2 + ut[k, 1] ** 2 + ut[k, 2] ** 2)  # stick spring released
+        p_fn[k] = 0.0
+        p_fd[k] = 0.0
+        p_ft[k, 0] = 0.0
+        p_ft[k, 1] = 0.0
+        p_ft[k, 2] = 0.0
+        ut[k, 0] = 0.0
+        ut[k, 1] = 0.0
+        ut[k, 2] = 0.0
+        slip[k] = False
+        return
+    i = pairs[k, 0]
+    j = pairs[k, 1]
+    a0 = elements[i, 0]
+    a1 = elements[i, 1]
+    b0 = elements[j, 0]
+    b1 = elements[j, 1]
+    s = p_s[k]
+    t = p_t[k]
+    nx = p_n[k, 0]
+    ny = p_n[k, 1]
+    nz = p_n[k, 2]
+    kw = w[k] * kn
+    # relative velocity of the closest point of i with respect to that of j
+    vx = (v[a0, 0] + s * (v[a1, 0] - v[a0, 0])) - (v[b0, 0] + t * (v[b1, 0] - v[b0, 0]))
+    vy = (v[a0, 1] + s * (v[a1, 1] - v[a0, 1])) - (v[b0, 1] + t * (v[b1, 1] - v[b0, 1]))
+    vz = (v[a0, 2] + s * (v[a1, 2] - v[a0, 2])) - (v[b0, 2] + t * (v[b1, 2] - v[b0, 2]))
+    vn = vx * nx + vy * ny + vz * nz
+    mi = (1.0 - s) * node_mass[a0] + s * node_mass[a1]
+    mj = (1.0 - t) * node_mass[b0] + t * node_mass[b1]
+    meff = mi * mj / (mi + mj) if mi + mj > 0.0 else 0.0
+    f_el = -kw * geff[k]
+    f_d = -2.0 * zeta * np.sqrt(kw * meff) * vn
+    fn = f_el + f_d
+    if fn < 0.0:  # no adhesion: damping may not pull
+        f_d = -f_el
+        fn = 0.0
+    p_fn[k] = fn
+    p_fd[k] = f_d
+    q_e[k] = 0.5 * kw * geff[k] * geff[k]
+    q_d[k] = -0.5 * f_d * vn * dt
+    q_f[k] = 0.0
+    # --- friction: elastic stick spring with Coulomb cap ---
+    vtx = vx - vn * nx
+    vty = vy - vn * ny
+    vtz = vz - vn * nz
+    ux = ut[k, 0]
+    uy = ut[k, 1]
+    uz = ut[k, 2]
+    ux, uy, uz, new2 = _tangent_spring(ux, uy, uz, nx, ny, nz)
+    e_t_old = 0.5 * kt * new2
+    ux += vtx * dt
+    uy += vty * dt
+    uz += vtz * dt
+    if mu_s > 0.0 or mu_k > 0.0:
+        ct = 2.0 * zeta * np.sqrt(kt * meff)
+        ftx, fty, ftz, ux, uy, uz, slip[k] = _coulomb(
+            ux, uy, uz, vtx, vty, vtz, kt, ct, (mu_k if slip[k] else mu_s) * fn)
+        e_t_new = 0.5 * kt * (ux * ux + uy * uy + uz * uz)
+        # work done against friction (first half, see Returns) minus the change of stored
+        # spring energy
+        q_f[k] = -0.5 * (ftx * vtx + fty * vty + ftz * vtz) * dt - (e_t_new - e_t_old)
+        q_e[k] += e_t_new
+    else:
+        ftx = 0.0
+        fty = 0.0
+        ftz = 0.0
+        ux = 0.0
+        uy = 0.0
+        uz = 0.0
+    ut[k, 0] = ux
+    ut[k, 1] = uy
+    ut[k, 2] = uz
+    p_ft[k, 0] = ftx
+    p_ft[k, 1] = fty
+    p_ft[k, 2] = ftz
+
+
+
 @njit(cache=True)
 def _pair_forces(
     x, v, elements, radius, node_mass, pairs, grp_a, grp_b, sw_a, sw_b, n_grp, use_groups, drop_end, nbr_node,
     ut, slip, off, off_weight, off_weight_prev,
     kn, kt, zeta, mu_s, mu_k, dt,
-    p_fn, p_ft, p_n, p_s, p_t, p_gap, p_fd, g_ref=None, disp_el=None,
+    p_fn, p_ft, p_n, p_s, p_t, p_gap, p_fd, g_ref, disp_el, work,
 ):
     """Penalty normal force, contact damping and Coulomb friction for each candidate pair.
 
@@ -526,114 +751,44 @@ def _pair_forces(
     p_fn (P,), p_ft (P, 3), p_n (P, 3), p_s, p_t, p_gap (P,) : outputs per pair —
         normal force [N] (0 if inactive), friction force on element i [N], unit
         normal from j to i, closest-point parameters, gap [m].
-    p_fd : (P,) output, the normal damping part of ``p_fn`` [N].
-    g_ref : (P,) optional, each pair's gap at the positions of the last pair-list build [m];
-        disp_el : (E,) each element's largest node displacement since then [m]. With both,
-        a pair with ``g_ref - disp_el[i] - disp_el[j] > 0`` is provably apart (the segment
+    p_fd : (P,) the normal damping part of ``p_fn`` [N]. On entry ``p_fd``, ``p_ft``, ``p_n``,
+        ``p_s``, ``p_t`` hold the previous step's values (zeros after a rebuild).
+    g_ref : (P,) each pair's gap at the positions of the last pair-list build [m] (``-inf``:
+        unknown); disp_el : (E,) each element's largest node displacement since then [m]. A pair
+        with ``g_ref - disp_el[i] - disp_el[j] > 0`` is provably apart (the segment
         distance moves at most by its nodes' displacements) and skipped: no closest points,
         ``p_gap`` holds that positive lower bound, ``p_s``, ``p_t``, ``p_n`` keep stale
         values (its forces are 0, as they would be). The results are unchanged.
+    work : (7, P) float64 scratch (no allocation per step).
 
     Returns
     -------
     (elastic_J, damping_dissipated_J, friction_dissipated_J, overclosure_work_J)
         stored elastic energy now and this step's increments. The damping and friction
-        work are only the first half, ``F_n · v_{n-1/2} dt / 2``: the caller adds
-        ``F_n · v_{n+1/2} dt / 2`` at the next step (the integrator's work of a force
-        is ``F_n · (x_{n+1} - x_{n-1}) / 2``). A stick spring released when its pair stops
-        minimising a group counts as dissipated.
+        work of a step's force ``F_n`` is booked half now, ``F_n · v_{n-1/2} dt / 2``, and half
+        at the next call, ``F_n · v_{n+1/2} dt / 2`` from the entry values above (the
+        integrator's work of a force is ``F_n · (x_{n+1} - x_{n-1}) / 2``); before a rebuild
+        the caller books that half with :func:`_pending_work`. A stick spring released when
+        its pair stops minimising a group counts as dissipated.
+
+    Each pair writes only its own entries, and its energy terms into ``work``, summed in pair
+    order afterwards: :func:`_pair_forces_par` runs passes 1 and 3 over threads with the
+    same results.
     """
     n_p = pairs.shape[0]
-    geff = np.empty(n_p)
-    w = np.zeros(n_p)
+    geff = work[0]
+    w = work[1]
+    q_d = work[2]  # per pair: damping work, friction work, stored energy
+    q_f = work[3]
+    q_e = work[4]
+    q_d0 = work[5]  # previous step's second halves
+    q_f0 = work[6]
     e_off = 0.0
-    # --- pass 1: closest points, gaps, normals
-    for k in prange(n_p):
-        i = pairs[k, 0]
-        j = pairs[k, 1]
-        if g_ref is not None and _provably_apart(k, i, j, g_ref, disp_el, radius, off, off_weight,
-                                                 off_weight_prev, p_gap, geff, p_fn):
-            continue
-        a0 = elements[i, 0]
-        a1 = elements[i, 1]
-        b0 = elements[j, 0]
-        b1 = elements[j, 1]
-        s, t = _closest_params_idx(x, a0, a1, b0, b1)
-        if s < _SNAP:
-            s = 0.0
-        elif s > 1.0 - _SNAP:
-            s = 1.0
-        if t < _SNAP:
-            t = 0.0
-        elif t > 1.0 - _SNAP:
-            t = 1.0
-        p_s[k] = s
-        p_t[k] = t
-        cx = (x[a0, 0] + s * (x[a1, 0] - x[a0, 0])) - (x[b0, 0] + t * (x[b1, 0] - x[b0, 0]))
-        cy = (x[a0, 1] + s * (x[a1, 1] - x[a0, 1])) - (x[b0, 1] + t * (x[b1, 1] - x[b0, 1]))
-        cz = (x[a0, 2] + s * (x[a1, 2] - x[a0, 2])) - (x[b0, 2] + t * (x[b1, 2] - x[b0, 2]))
-        d = np.sqrt(cx * cx + cy * cy + cz * cz)
-        gap = d - radius[i] - radius[j]
-        g_prev = p_gap[k]  # gap at the previous step (NaN right after a rebuild)
-        if not np.isfinite(g_prev):
-            g_prev = gap
-        p_gap[k] = gap
-        geff[k] = gap - off[k] * off_weight
-        if off[k] != 0.0 and off_weight != off_weight_prev:
-            # energy the ramp-out of an initial overclosure puts in over the last step: the
-            # weight change at the old and new positions, averaged (second order, consistent
-            # with the integrator's trapezoidal work of the contact forces); weighted below
-            p_fn[k] = 0.25 * kn * (_neg2(gap - off[k] * off_weight) - _neg2(gap - off[k] * off_weight_prev)
-                                   + _neg2(g_prev - off[k] * off_weight)
-                                   - _neg2(g_prev - off[k] * off_weight_prev))
-        else:
-            p_fn[k] = 0.0
-        if geff[k] >= 0.0 and p_fn[k] == 0.0:
-            continue  # apart, no ramp work: no force whatever its weight (pass 3 resets it), so
-            # neither the normal nor the node rules are needed (p_n stays stale)
-        if d > 1e-12 * (radius[i] + radius[j]):
-            nx = cx / d
-            ny = cy / d
-            nz = cz / d
-        else:  # centrelines intersect: normal perpendicular to both axes
-            ux = x[a1, 0] - x[a0, 0]
-            uy = x[a1, 1] - x[a0, 1]
-            uz = x[a1, 2] - x[a0, 2]
-            wx = x[b1, 0] - x[b0, 0]
-            wy = x[b1, 1] - x[b0, 1]
-            wz = x[b1, 2] - x[b0, 2]
-            nx = uy * wz - uz * wy
-            ny = uz * wx - ux * wz
-            nz = ux * wy - uy * wx
-            nn = np.sqrt(nx * nx + ny * ny + nz * nz)
-            if nn <= 0.0:  # parallel too: any perpendicular of u
-                if abs(ux) < abs(uy):
-                    nx, ny, nz = 0.0, -uz, uy
-                else:
-                    nx, ny, nz = -uz, 0.0, ux
-                nn = np.sqrt(nx * nx + ny * ny + nz * nz)
-            nx /= nn
-            ny /= nn
-            nz /= nn
-        p_n[k, 0] = nx
-        p_n[k, 1] = ny
-        p_n[k, 2] = nz
-        if not use_groups:
-            cix = x[a0, 0] + s * (x[a1, 0] - x[a0, 0])
-            ciy = x[a0, 1] + s * (x[a1, 1] - x[a0, 1])
-            ciz = x[a0, 2] + s * (x[a1, 2] - x[a0, 2])
-            cjx = cix - cx
-            cjy = ciy - cy
-            cjz = ciz - cz
-            dropped = False
-            if s == 0.0 or s == 1.0:
-                dropped = _drop_clamped(x, i, 0 if s == 0.0 else 1, elements, nbr_node, drop_end, cjx, cjy, cjz)
-            if not dropped and (t == 0.0 or t == 1.0):
-                dropped = _drop_clamped(x, j, 0 if t == 0.0 else 1, elements, nbr_node, drop_end, cix, ciy, ciz)
-            if not dropped and geff[k] < 0.0:
-                dropped = (_deeper_neighbour(x, i, s, elements, nbr_node, cjx, cjy, cjz, b0, b1, d)
-                           or _deeper_neighbour(x, j, t, elements, nbr_node, cix, ciy, ciz, a0, a1, d))
-            w[k] = 0.0 if dropped else 1.0
+    # --- pass 1: the previous step's second half of work; closest points, gaps, normals
+    for k in range(n_p):
+        _pass1(k, x, v, elements, radius, pairs, use_groups, drop_end, nbr_node, off, off_weight,
+               off_weight_prev, kn, dt, p_fn, p_ft, p_n, p_s, p_t, p_gap, p_fd, g_ref, disp_el, geff, w,
+               q_d0, q_f0)
     # --- pass 2: the minimising pair of each group (ties: lowest pair index)
     gmin = np.full(n_grp, np.inf)
     garg = np.full(n_grp, -1, np.int64)
@@ -650,86 +805,67 @@ def _pair_forces(
             w[k] += sw_b[k]
         e_off += w[k] * p_fn[k]  # ramp-out work of the group terms this pair carries
     # --- pass 3: forces of the pairs that minimise a group and penetrate
+    for k in range(n_p):
+        _pass3(k, v, elements, node_mass, pairs, ut, slip, kn, kt, zeta, mu_s, mu_k, dt, p_fn, p_ft, p_n,
+               p_s, p_t, p_fd, geff, w, q_d, q_f, q_e)
     e_el = 0.0
     e_damp = 0.0
     e_fric = 0.0
+    for k in range(n_p):
+        e_el += q_e[k]
+        e_damp += q_d0[k] + q_d[k]
+        e_fric += q_f0[k] + q_f[k]
+    return e_el, e_damp, e_fric, e_off
+
+
+@njit(cache=True, parallel=True)
+def _pair_forces_par(
+    x, v, elements, radius, node_mass, pairs, grp_a, grp_b, sw_a, sw_b, n_grp, use_groups, drop_end, nbr_node,
+    ut, slip, off, off_weight, off_weight_prev,
+    kn, kt, zeta, mu_s, mu_k, dt,
+    p_fn, p_ft, p_n, p_s, p_t, p_gap, p_fd, g_ref, disp_el, work,
+):
+    """Parallel version of :func:`_pair_forces` (passes 1 and 3 over threads; same results)."""
+    n_p = pairs.shape[0]
+    geff = work[0]
+    w = work[1]
+    q_d = work[2]  # per pair: damping work, friction work, stored energy
+    q_f = work[3]
+    q_e = work[4]
+    q_d0 = work[5]  # previous step's second halves
+    q_f0 = work[6]
+    e_off = 0.0
+    # --- pass 1
     for k in prange(n_p):
-        if w[k] == 0.0 or geff[k] >= 0.0:
-            e_fric += 0.5 * kt * (ut[k, 0] ** 2 + ut[k, 1] ** 2 + ut[k, 2] ** 2)  # stick spring released
-            p_fn[k] = 0.0
-            p_fd[k] = 0.0
-            p_ft[k, 0] = 0.0
-            p_ft[k, 1] = 0.0
-            p_ft[k, 2] = 0.0
-            ut[k, 0] = 0.0
-            ut[k, 1] = 0.0
-            ut[k, 2] = 0.0
-            slip[k] = False
-            continue
-        i = pairs[k, 0]
-        j = pairs[k, 1]
-        a0 = elements[i, 0]
-        a1 = elements[i, 1]
-        b0 = elements[j, 0]
-        b1 = elements[j, 1]
-        s = p_s[k]
-        t = p_t[k]
-        nx = p_n[k, 0]
-        ny = p_n[k, 1]
-        nz = p_n[k, 2]
-        kw = w[k] * kn
-        # relative velocity of the closest point of i with respect to that of j
-        vx = (v[a0, 0] + s * (v[a1, 0] - v[a0, 0])) - (v[b0, 0] + t * (v[b1, 0] - v[b0, 0]))
-        vy = (v[a0, 1] + s * (v[a1, 1] - v[a0, 1])) - (v[b0, 1] + t * (v[b1, 1] - v[b0, 1]))
-        vz = (v[a0, 2] + s * (v[a1, 2] - v[a0, 2])) - (v[b0, 2] + t * (v[b1, 2] - v[b0, 2]))
-        vn = vx * nx + vy * ny + vz * nz
-        mi = (1.0 - s) * node_mass[a0] + s * node_mass[a1]
-        mj = (1.0 - t) * node_mass[b0] + t * node_mass[b1]
-        meff = mi * mj / (mi + mj) if mi + mj > 0.0 else 0.0
-        f_el = -kw * geff[k]
-        f_d = -2.0 * zeta * np.sqrt(kw * meff) * vn
-        fn = f_el + f_d
-        if fn < 0.0:  # no adhesion: damping may not pull
-            f_d = -f_el
-            fn = 0.0
-        p_fn[k] = fn
-        p_fd[k] = f_d
-        e_el += 0.5 * kw * geff[k] * geff[k]
-        e_damp += -0.5 * f_d * vn * dt
-        # --- friction: elastic stick spring with Coulomb cap ---
-        vtx = vx - vn * nx
-        vty = vy - vn * ny
-        vtz = vz - vn * nz
-        ux = ut[k, 0]
-        uy = ut[k, 1]
-        uz = ut[k, 2]
-        ux, uy, uz, new2 = _tangent_spring(ux, uy, uz, nx, ny, nz)
-        e_t_old = 0.5 * kt * new2
-        ux += vtx * dt
-        uy += vty * dt
-        uz += vtz * dt
-        if mu_s > 0.0 or mu_k > 0.0:
-            ct = 2.0 * zeta * np.sqrt(kt * meff)
-            ftx, fty, ftz, ux, uy, uz, slip[k] = _coulomb(
-                ux, uy, uz, vtx, vty, vtz, kt, ct, (mu_k if slip[k] else mu_s) * fn)
-            e_t_new = 0.5 * kt * (ux * ux + uy * uy + uz * uz)
-            # work done against friction (first half, see Returns) minus the change of stored
-            # spring energy
-            e_fric += -0.5 * (ftx * vtx + fty * vty + ftz * vtz) * dt - (e_t_new - e_t_old)
-            e_el += e_t_new
-        else:
-            ftx = 0.0
-            fty = 0.0
-            ftz = 0.0
-            ux = 0.0
-            uy = 0.0
-            uz = 0.0
-        ut[k, 0] = ux
-        ut[k, 1] = uy
-        ut[k, 2] = uz
-        p_ft[k, 0] = ftx
-        p_ft[k, 1] = fty
-        p_ft[k, 2] = ftz
+        _pass1(k, x, v, elements, radius, pairs, use_groups, drop_end, nbr_node, off, off_weight,
+               off_weight_prev, kn, dt, p_fn, p_ft, p_n, p_s, p_t, p_gap, p_fd, g_ref, disp_el, geff, w,
+               q_d0, q_f0)
+    # --- pass 2: the minimising pair of each group (ties: lowest pair index)
+    gmin = np.full(n_grp, np.inf)
+    garg = np.full(n_grp, -1, np.int64)
+    for k in range(n_p if use_groups else 0):
+        for side in range(2):
+            g = grp_a[k] if side == 0 else grp_b[k]
+            if geff[k] < gmin[g]:
+                gmin[g] = geff[k]
+                garg[g] = k
+    for k in range(n_p):
+        if use_groups and garg[grp_a[k]] == k:
+            w[k] += sw_a[k]
+        if use_groups and garg[grp_b[k]] == k:
+            w[k] += sw_b[k]
+        e_off += w[k] * p_fn[k]  # ramp-out work of the group terms this pair carries
+    # --- pass 3
+    for k in prange(n_p):
+        _pass3(k, v, elements, node_mass, pairs, ut, slip, kn, kt, zeta, mu_s, mu_k, dt, p_fn, p_ft, p_n,
+               p_s, p_t, p_fd, geff, w, q_d, q_f, q_e)
+    e_el = 0.0
+    e_damp = 0.0
+    e_fric = 0.0
+    for k in range(n_p):
+        e_el += q_e[k]
+        e_damp += q_d0[k] + q_d[k]
+        e_fric += q_f0[k] + q_f[k]
     return e_el, e_damp, e_fric, e_off
 
 
@@ -777,31 +913,6 @@ def _scatter_forces(elements, pairs, p_fn, p_ft, p_n, p_s, p_t, f):
             f[elements[j, 0], d] -= (1.0 - t) * fd
             f[elements[j, 1], d] -= t * fd
     return n_act
-
-
-@njit(cache=True)
-def _scatter_damping_friction(elements, pairs, p_fd, p_ft, p_n, p_s, p_t, fd_out, ft_out):
-    """Nodal damping and friction forces [N] of the pairs (overwrites ``fd_out``, ``ft_out``)."""
-    fd_out[:] = 0.0
-    ft_out[:] = 0.0
-    for k in range(pairs.shape[0]):
-        if p_fd[k] == 0.0 and p_ft[k, 0] == 0.0 and p_ft[k, 1] == 0.0 and p_ft[k, 2] == 0.0:
-            continue
-        i = pairs[k, 0]
-        j = pairs[k, 1]
-        s = p_s[k]
-        t = p_t[k]
-        for d in range(3):
-            a = p_fd[k] * p_n[k, d]
-            b = p_ft[k, d]
-            fd_out[elements[i, 0], d] += (1.0 - s) * a
-            fd_out[elements[i, 1], d] += s * a
-            fd_out[elements[j, 0], d] -= (1.0 - t) * a
-            fd_out[elements[j, 1], d] -= t * a
-            ft_out[elements[i, 0], d] += (1.0 - s) * b
-            ft_out[elements[i, 1], d] += s * b
-            ft_out[elements[j, 0], d] -= (1.0 - t) * b
-            ft_out[elements[j, 1], d] -= t * b
 
 
 @njit(cache=True)

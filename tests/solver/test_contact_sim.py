@@ -215,3 +215,21 @@ def test_capstan_fibre_groups_with_shared_weights_breaks_the_balance(monkeypatch
         capstan_case(np.pi, 0.3, partner="fibre", pairing="groups")
     monkeypatch.undo()
     assert capstan_case(np.pi, 0.3, partner="fibre", pairing="groups")["energy_balance_error"] < 1e-6
+
+
+def test_parallel_pair_kernel_gives_the_serial_results():
+    # passes 1 and 3 over threads, energy terms summed in pair order: bit-identical
+    runs = []
+    for par in (False, True):
+        x0, el, fib = twisted_bundle(7, 12, radius_m=R, compaction=0.98)
+        s = BeamSystem.from_arrays(x0, el, R, Material.pet(), element_fibre=fib)
+        c = BeamContact(friction=0.3, pairing="groups", overclosure="keep", parallel=par)
+        top = np.arange(7) * 13 + 12
+        sim = Simulation(s, [FixedNodes(np.arange(7) * 13), ReferencePoint(top, displacement=SmoothRamp(
+            (2e-6, 1e-6, 0), 2e-6))], [c], mass_scaling=100.0)
+        sim.run(2e-6, n_records=2)
+        runs.append((sim.x.copy(), sim.energies(), c.n_active))
+    (x0_, e0, a0), (x1, e1, a1) = runs
+    assert a0 > 10 and a0 == a1
+    assert np.array_equal(x0_, x1)
+    assert e0 == e1
