@@ -22,6 +22,8 @@ See ``benchmarks/bench_contact.py`` for measured times per step.
 
 from __future__ import annotations
 
+import types
+
 import numpy as np
 from numba import njit, prange  # noqa: F401  (prange: serial range in non-parallel kernels)
 
@@ -518,186 +520,9 @@ def _pending_work(elements, pairs, v, p_fd, p_ft, p_n, p_s, p_t, dt):
     return e_d, e_f
 
 
-@njit(cache=True, inline="always")
-def _pass1(k, x, v, elements, radius, pairs, use_groups, drop_end, nbr_node, off, off_weight,
-          off_weight_prev, kn, dt, p_fn, p_ft, p_n, p_s, p_t, p_gap, p_fd, g_ref, disp_el, geff, w, q_d0,
-          q_f0):
-    """Pass 1 of :func:`_pair_forces` for pair k: the previous step's second half of work, closest
-    points, gap, normal, node-rule weight."""
-    w[k] = 0.0
-    pd, pf = _prev_power(k, elements, pairs, v, p_fd, p_ft, p_n, p_s, p_t)
-    q_d0[k] = -0.5 * dt * pd
-    q_f0[k] = -0.5 * dt * pf
-    i = pairs[k, 0]
-    j = pairs[k, 1]
-    if _provably_apart(k, i, j, g_ref, disp_el, radius, off, off_weight, off_weight_prev, p_gap, geff, p_fn):
-        return
-    a0 = elements[i, 0]
-    a1 = elements[i, 1]
-    b0 = elements[j, 0]
-    b1 = elements[j, 1]
-    s, t = _closest_params_idx(x, a0, a1, b0, b1)
-    if s < _SNAP:
-        s = 0.0
-    elif s > 1.0 - _SNAP:
-        s = 1.0
-    if t < _SNAP:
-        t = 0.0
-    elif t > 1.0 - _SNAP:
-        t = 1.0
-    p_s[k] = s
-    p_t[k] = t
-    cx = (x[a0, 0] + s * (x[a1, 0] - x[a0, 0])) - (x[b0, 0] + t * (x[b1, 0] - x[b0, 0]))
-    cy = (x[a0, 1] + s * (x[a1, 1] - x[a0, 1])) - (x[b0, 1] + t * (x[b1, 1] - x[b0, 1]))
-    cz = (x[a0, 2] + s * (x[a1, 2] - x[a0, 2])) - (x[b0, 2] + t * (x[b1, 2] - x[b0, 2]))
-    d = np.sqrt(cx * cx + cy * cy + cz * cz)
-    gap = d - radius[i] - radius[j]
-    g_prev = p_gap[k]  # gap at the previous step (NaN right after a rebuild)
-    if not np.isfinite(g_prev):
-        g_prev = gap
-    p_gap[k] = gap
-    geff[k] = gap - off[k] * off_weight
-    if off[k] != 0.0 and off_weight != off_weight_prev:
-        # energy the ramp-out of an initial overclosure puts in over the last step: the
-        # weight change at the old and new positions, averaged (second order, consistent
-        # with the integrator's trapezoidal work of the contact forces); weighted below
-        p_fn[k] = 0.25 * kn * (_neg2(gap - off[k] * off_weight) - _neg2(gap - off[k] * off_weight_prev)
-                               + _neg2(g_prev - off[k] * off_weight)
-                               - _neg2(g_prev - off[k] * off_weight_prev))
-    else:
-        p_fn[k] = 0.0
-    if geff[k] >= 0.0 and p_fn[k] == 0.0:
-        return  # apart, no ramp work: no force whatever its weight (pass 3 resets it), so
-        # neither the normal nor the node rules are needed (p_n stays stale)
-    if d > 1e-12 * (radius[i] + radius[j]):
-        nx = cx / d
-        ny = cy / d
-        nz = cz / d
-    else:  # centrelines intersect: normal perpendicular to both axes
-        ux = x[a1, 0] - x[a0, 0]
-        uy = x[a1, 1] - x[a0, 1]
-        uz = x[a1, 2] - x[a0, 2]
-        wx = x[b1, 0] - x[b0, 0]
-        wy = x[b1, 1] - x[b0, 1]
-        wz = x[b1, 2] - x[b0, 2]
-        nx = uy * wz - uz * wy
-        ny = uz * wx - ux * wz
-        nz = ux * wy - uy * wx
-        nn = np.sqrt(nx * nx + ny * ny + nz * nz)
-        if nn <= 0.0:  # parallel too: any perpendicular of u
-            if abs(ux) < abs(uy):
-                nx, ny, nz = 0.0, -uz, uy
-            else:
-                nx, ny, nz = -uz, 0.0, ux
-            nn = np.sqrt(nx * nx + ny * ny + nz * nz)
-        nx /= nn
-        ny /= nn
-        nz /= nn
-    p_n[k, 0] = nx
-    p_n[k, 1] = ny
-    p_n[k, 2] = nz
-    if not use_groups:
-        cix = x[a0, 0] + s * (x[a1, 0] - x[a0, 0])
-        ciy = x[a0, 1] + s * (x[a1, 1] - x[a0, 1])
-        ciz = x[a0, 2] + s * (x[a1, 2] - x[a0, 2])
-        cjx = cix - cx
-        cjy = ciy - cy
-        cjz = ciz - cz
-        dropped = False
-        if s == 0.0 or s == 1.0:
-            dropped = _drop_clamped(x, i, 0 if s == 0.0 else 1, elements, nbr_node, drop_end, cjx, cjy, cjz)
-        if not dropped and (t == 0.0 or t == 1.0):
-            dropped = _drop_clamped(x, j, 0 if t == 0.0 else 1, elements, nbr_node, drop_end, cix, ciy, ciz)
-        if not dropped and geff[k] < 0.0:
-            dropped = (_deeper_neighbour(x, i, s, elements, nbr_node, cjx, cjy, cjz, b0, b1, d)
-                       or _deeper_neighbour(x, j, t, elements, nbr_node, cix, ciy, ciz, a0, a1, d))
-        w[k] = 0.0 if dropped else 1.0
 
 
 
-@njit(cache=True, inline="always")
-def _pass3(k, v, elements, node_mass, pairs, ut, slip, kn, kt, zeta, mu_s, mu_k, dt, p_fn, p_ft, p_n, p_s,
-          p_t, p_fd, geff, w, q_d, q_f, q_e):
-    """Pass 3 of :func:`_pair_forces` for pair k: normal, damping and friction forces, energy terms."""
-    q_e[k] = 0.0
-    q_d[k] = 0.0
-    if w[k] == 0.0 or geff[k] >= 0.0:
-        q_f[k] = 0.5 * kt * (ut[k, 0] ** 2 + ut[k, 1] ** 2 + ut[k, 2] ** 2)  # stick spring released
-        p_fn[k] = 0.0
-        p_fd[k] = 0.0
-        p_ft[k, 0] = 0.0
-        p_ft[k, 1] = 0.0
-        p_ft[k, 2] = 0.0
-        ut[k, 0] = 0.0
-        ut[k, 1] = 0.0
-        ut[k, 2] = 0.0
-        slip[k] = False
-        return
-    i = pairs[k, 0]
-    j = pairs[k, 1]
-    a0 = elements[i, 0]
-    a1 = elements[i, 1]
-    b0 = elements[j, 0]
-    b1 = elements[j, 1]
-    s = p_s[k]
-    t = p_t[k]
-    nx = p_n[k, 0]
-    ny = p_n[k, 1]
-    nz = p_n[k, 2]
-    kw = w[k] * kn
-    # relative velocity of the closest point of i with respect to that of j
-    vx = (v[a0, 0] + s * (v[a1, 0] - v[a0, 0])) - (v[b0, 0] + t * (v[b1, 0] - v[b0, 0]))
-    vy = (v[a0, 1] + s * (v[a1, 1] - v[a0, 1])) - (v[b0, 1] + t * (v[b1, 1] - v[b0, 1]))
-    vz = (v[a0, 2] + s * (v[a1, 2] - v[a0, 2])) - (v[b0, 2] + t * (v[b1, 2] - v[b0, 2]))
-    vn = vx * nx + vy * ny + vz * nz
-    mi = (1.0 - s) * node_mass[a0] + s * node_mass[a1]
-    mj = (1.0 - t) * node_mass[b0] + t * node_mass[b1]
-    meff = mi * mj / (mi + mj) if mi + mj > 0.0 else 0.0
-    f_el = -kw * geff[k]
-    f_d = -2.0 * zeta * np.sqrt(kw * meff) * vn
-    fn = f_el + f_d
-    if fn < 0.0:  # no adhesion: damping may not pull
-        f_d = -f_el
-        fn = 0.0
-    p_fn[k] = fn
-    p_fd[k] = f_d
-    q_e[k] = 0.5 * kw * geff[k] * geff[k]
-    q_d[k] = -0.5 * f_d * vn * dt
-    q_f[k] = 0.0
-    # --- friction: elastic stick spring with Coulomb cap ---
-    vtx = vx - vn * nx
-    vty = vy - vn * ny
-    vtz = vz - vn * nz
-    ux = ut[k, 0]
-    uy = ut[k, 1]
-    uz = ut[k, 2]
-    ux, uy, uz, new2 = _tangent_spring(ux, uy, uz, nx, ny, nz)
-    e_t_old = 0.5 * kt * new2
-    ux += vtx * dt
-    uy += vty * dt
-    uz += vtz * dt
-    if mu_s > 0.0 or mu_k > 0.0:
-        ct = 2.0 * zeta * np.sqrt(kt * meff)
-        ftx, fty, ftz, ux, uy, uz, slip[k] = _coulomb(
-            ux, uy, uz, vtx, vty, vtz, kt, ct, (mu_k if slip[k] else mu_s) * fn)
-        e_t_new = 0.5 * kt * (ux * ux + uy * uy + uz * uz)
-        # work done against friction (first half, see Returns) minus the change of stored
-        # spring energy
-        q_f[k] = -0.5 * (ftx * vtx + fty * vty + ftz * vtz) * dt - (e_t_new - e_t_old)
-        q_e[k] += e_t_new
-    else:
-        ftx = 0.0
-        fty = 0.0
-        ftz = 0.0
-        ux = 0.0
-        uy = 0.0
-        uz = 0.0
-    ut[k, 0] = ux
-    ut[k, 1] = uy
-    ut[k, 2] = uz
-    p_ft[k, 0] = ftx
-    p_ft[k, 1] = fty
-    p_ft[k, 2] = ftz
 
 
 
@@ -785,10 +610,95 @@ def _pair_forces(
     q_f0 = work[6]
     e_off = 0.0
     # --- pass 1: the previous step's second half of work; closest points, gaps, normals
-    for k in range(n_p):
-        _pass1(k, x, v, elements, radius, pairs, use_groups, drop_end, nbr_node, off, off_weight,
-               off_weight_prev, kn, dt, p_fn, p_ft, p_n, p_s, p_t, p_gap, p_fd, g_ref, disp_el, geff, w,
-               q_d0, q_f0)
+    for k in prange(n_p):  # serial here, threads in _pair_forces_par
+        w[k] = 0.0
+        pd, pf = _prev_power(k, elements, pairs, v, p_fd, p_ft, p_n, p_s, p_t)
+        q_d0[k] = -0.5 * dt * pd
+        q_f0[k] = -0.5 * dt * pf
+        i = pairs[k, 0]
+        j = pairs[k, 1]
+        if _provably_apart(k, i, j, g_ref, disp_el, radius, off, off_weight, off_weight_prev, p_gap, geff, p_fn):
+            continue
+        a0 = elements[i, 0]
+        a1 = elements[i, 1]
+        b0 = elements[j, 0]
+        b1 = elements[j, 1]
+        s, t = _closest_params_idx(x, a0, a1, b0, b1)
+        if s < _SNAP:
+            s = 0.0
+        elif s > 1.0 - _SNAP:
+            s = 1.0
+        if t < _SNAP:
+            t = 0.0
+        elif t > 1.0 - _SNAP:
+            t = 1.0
+        p_s[k] = s
+        p_t[k] = t
+        cx = (x[a0, 0] + s * (x[a1, 0] - x[a0, 0])) - (x[b0, 0] + t * (x[b1, 0] - x[b0, 0]))
+        cy = (x[a0, 1] + s * (x[a1, 1] - x[a0, 1])) - (x[b0, 1] + t * (x[b1, 1] - x[b0, 1]))
+        cz = (x[a0, 2] + s * (x[a1, 2] - x[a0, 2])) - (x[b0, 2] + t * (x[b1, 2] - x[b0, 2]))
+        d = np.sqrt(cx * cx + cy * cy + cz * cz)
+        gap = d - radius[i] - radius[j]
+        g_prev = p_gap[k]  # gap at the previous step (NaN right after a rebuild)
+        if not np.isfinite(g_prev):
+            g_prev = gap
+        p_gap[k] = gap
+        geff[k] = gap - off[k] * off_weight
+        if off[k] != 0.0 and off_weight != off_weight_prev:
+            # energy the ramp-out of an initial overclosure puts in over the last step: the
+            # weight change at the old and new positions, averaged (second order, consistent
+            # with the integrator's trapezoidal work of the contact forces); weighted below
+            p_fn[k] = 0.25 * kn * (_neg2(gap - off[k] * off_weight) - _neg2(gap - off[k] * off_weight_prev)
+                                   + _neg2(g_prev - off[k] * off_weight)
+                                   - _neg2(g_prev - off[k] * off_weight_prev))
+        else:
+            p_fn[k] = 0.0
+        if geff[k] >= 0.0 and p_fn[k] == 0.0:
+            continue  # apart, no ramp work: no force whatever its weight (pass 3 resets it), so
+            # neither the normal nor the node rules are needed (p_n stays stale)
+        if d > 1e-12 * (radius[i] + radius[j]):
+            nx = cx / d
+            ny = cy / d
+            nz = cz / d
+        else:  # centrelines intersect: normal perpendicular to both axes
+            ux = x[a1, 0] - x[a0, 0]
+            uy = x[a1, 1] - x[a0, 1]
+            uz = x[a1, 2] - x[a0, 2]
+            wx = x[b1, 0] - x[b0, 0]
+            wy = x[b1, 1] - x[b0, 1]
+            wz = x[b1, 2] - x[b0, 2]
+            nx = uy * wz - uz * wy
+            ny = uz * wx - ux * wz
+            nz = ux * wy - uy * wx
+            nn = np.sqrt(nx * nx + ny * ny + nz * nz)
+            if nn <= 0.0:  # parallel too: any perpendicular of u
+                if abs(ux) < abs(uy):
+                    nx, ny, nz = 0.0, -uz, uy
+                else:
+                    nx, ny, nz = -uz, 0.0, ux
+                nn = np.sqrt(nx * nx + ny * ny + nz * nz)
+            nx /= nn
+            ny /= nn
+            nz /= nn
+        p_n[k, 0] = nx
+        p_n[k, 1] = ny
+        p_n[k, 2] = nz
+        if not use_groups:
+            cix = x[a0, 0] + s * (x[a1, 0] - x[a0, 0])
+            ciy = x[a0, 1] + s * (x[a1, 1] - x[a0, 1])
+            ciz = x[a0, 2] + s * (x[a1, 2] - x[a0, 2])
+            cjx = cix - cx
+            cjy = ciy - cy
+            cjz = ciz - cz
+            dropped = False
+            if s == 0.0 or s == 1.0:
+                dropped = _drop_clamped(x, i, 0 if s == 0.0 else 1, elements, nbr_node, drop_end, cjx, cjy, cjz)
+            if not dropped and (t == 0.0 or t == 1.0):
+                dropped = _drop_clamped(x, j, 0 if t == 0.0 else 1, elements, nbr_node, drop_end, cix, ciy, ciz)
+            if not dropped and geff[k] < 0.0:
+                dropped = (_deeper_neighbour(x, i, s, elements, nbr_node, cjx, cjy, cjz, b0, b1, d)
+                           or _deeper_neighbour(x, j, t, elements, nbr_node, cix, ciy, ciz, a0, a1, d))
+            w[k] = 0.0 if dropped else 1.0
     # --- pass 2: the minimising pair of each group (ties: lowest pair index)
     gmin = np.full(n_grp, np.inf)
     garg = np.full(n_grp, -1, np.int64)
@@ -805,9 +715,86 @@ def _pair_forces(
             w[k] += sw_b[k]
         e_off += w[k] * p_fn[k]  # ramp-out work of the group terms this pair carries
     # --- pass 3: forces of the pairs that minimise a group and penetrate
-    for k in range(n_p):
-        _pass3(k, v, elements, node_mass, pairs, ut, slip, kn, kt, zeta, mu_s, mu_k, dt, p_fn, p_ft, p_n,
-               p_s, p_t, p_fd, geff, w, q_d, q_f, q_e)
+    for k in prange(n_p):
+        q_e[k] = 0.0
+        q_d[k] = 0.0
+        if w[k] == 0.0 or geff[k] >= 0.0:
+            q_f[k] = 0.5 * kt * (ut[k, 0] ** 2 + ut[k, 1] ** 2 + ut[k, 2] ** 2)  # stick spring released
+            p_fn[k] = 0.0
+            p_fd[k] = 0.0
+            p_ft[k, 0] = 0.0
+            p_ft[k, 1] = 0.0
+            p_ft[k, 2] = 0.0
+            ut[k, 0] = 0.0
+            ut[k, 1] = 0.0
+            ut[k, 2] = 0.0
+            slip[k] = False
+            continue
+        i = pairs[k, 0]
+        j = pairs[k, 1]
+        a0 = elements[i, 0]
+        a1 = elements[i, 1]
+        b0 = elements[j, 0]
+        b1 = elements[j, 1]
+        s = p_s[k]
+        t = p_t[k]
+        nx = p_n[k, 0]
+        ny = p_n[k, 1]
+        nz = p_n[k, 2]
+        kw = w[k] * kn
+        # relative velocity of the closest point of i with respect to that of j
+        vx = (v[a0, 0] + s * (v[a1, 0] - v[a0, 0])) - (v[b0, 0] + t * (v[b1, 0] - v[b0, 0]))
+        vy = (v[a0, 1] + s * (v[a1, 1] - v[a0, 1])) - (v[b0, 1] + t * (v[b1, 1] - v[b0, 1]))
+        vz = (v[a0, 2] + s * (v[a1, 2] - v[a0, 2])) - (v[b0, 2] + t * (v[b1, 2] - v[b0, 2]))
+        vn = vx * nx + vy * ny + vz * nz
+        mi = (1.0 - s) * node_mass[a0] + s * node_mass[a1]
+        mj = (1.0 - t) * node_mass[b0] + t * node_mass[b1]
+        meff = mi * mj / (mi + mj) if mi + mj > 0.0 else 0.0
+        f_el = -kw * geff[k]
+        f_d = -2.0 * zeta * np.sqrt(kw * meff) * vn
+        fn = f_el + f_d
+        if fn < 0.0:  # no adhesion: damping may not pull
+            f_d = -f_el
+            fn = 0.0
+        p_fn[k] = fn
+        p_fd[k] = f_d
+        q_e[k] = 0.5 * kw * geff[k] * geff[k]
+        q_d[k] = -0.5 * f_d * vn * dt
+        q_f[k] = 0.0
+        # --- friction: elastic stick spring with Coulomb cap ---
+        vtx = vx - vn * nx
+        vty = vy - vn * ny
+        vtz = vz - vn * nz
+        ux = ut[k, 0]
+        uy = ut[k, 1]
+        uz = ut[k, 2]
+        ux, uy, uz, new2 = _tangent_spring(ux, uy, uz, nx, ny, nz)
+        e_t_old = 0.5 * kt * new2
+        ux += vtx * dt
+        uy += vty * dt
+        uz += vtz * dt
+        if mu_s > 0.0 or mu_k > 0.0:
+            ct = 2.0 * zeta * np.sqrt(kt * meff)
+            ftx, fty, ftz, ux, uy, uz, slip[k] = _coulomb(
+                ux, uy, uz, vtx, vty, vtz, kt, ct, (mu_k if slip[k] else mu_s) * fn)
+            e_t_new = 0.5 * kt * (ux * ux + uy * uy + uz * uz)
+            # work done against friction (first half, see Returns) minus the change of stored
+            # spring energy
+            q_f[k] = -0.5 * (ftx * vtx + fty * vty + ftz * vtz) * dt - (e_t_new - e_t_old)
+            q_e[k] += e_t_new
+        else:
+            ftx = 0.0
+            fty = 0.0
+            ftz = 0.0
+            ux = 0.0
+            uy = 0.0
+            uz = 0.0
+        ut[k, 0] = ux
+        ut[k, 1] = uy
+        ut[k, 2] = uz
+        p_ft[k, 0] = ftx
+        p_ft[k, 1] = fty
+        p_ft[k, 2] = ftz
     e_el = 0.0
     e_damp = 0.0
     e_fric = 0.0
@@ -818,55 +805,16 @@ def _pair_forces(
     return e_el, e_damp, e_fric, e_off
 
 
-@njit(cache=True, parallel=True)
-def _pair_forces_par(
-    x, v, elements, radius, node_mass, pairs, grp_a, grp_b, sw_a, sw_b, n_grp, use_groups, drop_end, nbr_node,
-    ut, slip, off, off_weight, off_weight_prev,
-    kn, kt, zeta, mu_s, mu_k, dt,
-    p_fn, p_ft, p_n, p_s, p_t, p_gap, p_fd, g_ref, disp_el, work,
-):
-    """Parallel version of :func:`_pair_forces` (passes 1 and 3 over threads; same results)."""
-    n_p = pairs.shape[0]
-    geff = work[0]
-    w = work[1]
-    q_d = work[2]  # per pair: damping work, friction work, stored energy
-    q_f = work[3]
-    q_e = work[4]
-    q_d0 = work[5]  # previous step's second halves
-    q_f0 = work[6]
-    e_off = 0.0
-    # --- pass 1
-    for k in prange(n_p):
-        _pass1(k, x, v, elements, radius, pairs, use_groups, drop_end, nbr_node, off, off_weight,
-               off_weight_prev, kn, dt, p_fn, p_ft, p_n, p_s, p_t, p_gap, p_fd, g_ref, disp_el, geff, w,
-               q_d0, q_f0)
-    # --- pass 2: the minimising pair of each group (ties: lowest pair index)
-    gmin = np.full(n_grp, np.inf)
-    garg = np.full(n_grp, -1, np.int64)
-    for k in range(n_p if use_groups else 0):
-        for side in range(2):
-            g = grp_a[k] if side == 0 else grp_b[k]
-            if geff[k] < gmin[g]:
-                gmin[g] = geff[k]
-                garg[g] = k
-    for k in range(n_p):
-        if use_groups and garg[grp_a[k]] == k:
-            w[k] += sw_a[k]
-        if use_groups and garg[grp_b[k]] == k:
-            w[k] += sw_b[k]
-        e_off += w[k] * p_fn[k]  # ramp-out work of the group terms this pair carries
-    # --- pass 3
-    for k in prange(n_p):
-        _pass3(k, v, elements, node_mass, pairs, ut, slip, kn, kt, zeta, mu_s, mu_k, dt, p_fn, p_ft, p_n,
-               p_s, p_t, p_fd, geff, w, q_d, q_f, q_e)
-    e_el = 0.0
-    e_damp = 0.0
-    e_fric = 0.0
-    for k in range(n_p):
-        e_el += q_e[k]
-        e_damp += q_d0[k] + q_d[k]
-        e_fric += q_f0[k] + q_f[k]
-    return e_el, e_damp, e_fric, e_off
+def _renamed_copy(fn, name):
+    """A copy of the plain Python function ``fn`` named ``name`` (its own numba cache entry)."""
+    g = types.FunctionType(fn.__code__, fn.__globals__, name, fn.__defaults__, fn.__closure__)
+    g.__qualname__ = name
+    g.__doc__ = fn.__doc__
+    return g
+
+
+#: :func:`_pair_forces` with passes 1 and 3 over numba threads (``prange``): the same results.
+_pair_forces_par = njit(cache=True, parallel=True)(_renamed_copy(_pair_forces.py_func, "_pair_forces_par"))
 
 
 @njit(cache=True)
