@@ -14,7 +14,7 @@ Cost
 * ``_pair_forces`` — O(P) in candidate pairs, serial. Cheap exits keep most pairs
   short: a pair whose gap at the build minus its nodes' displacements since then
   (up to a common translation) is positive skips the closest points
-  (``_provably_apart``); a pair found apart (and without overclosure ramp work)
+  (the bound test in pass 1); a pair found apart (and without overclosure ramp work)
   skips the normal and the node rules. The scatter to nodes is a serial
   O(P_active) loop (no atomics, deterministic).
 See ``benchmarks/bench_contact.py`` for measured times per step.
@@ -457,27 +457,6 @@ def _transfer_history(old_pairs, new_pairs, n_el, old_ut, old_slip, old_off, new
 _LB_TOL = 1e-9  # a gap lower bound must exceed this fraction of r_i + r_j to skip a pair (round-off)
 
 
-@njit(cache=True)
-def _provably_apart(k, i, j, g_ref, disp_el, radius, off, off_weight, off_weight_prev, p_gap, geff, p_fn):
-    """Whether pair k is certainly apart now; if so fill its pass-1 outputs (see ``_pair_forces``).
-
-    The gap is ``>= g_ref[k] - disp_el[i] - disp_el[j]`` (each point of a segment moves by at
-    most the larger displacement of its nodes). A positive bound means no force and no
-    overclosure ramp work (its terms vanish for positive gaps), unless the previous gap
-    (``p_gap`` on entry) is negative or unknown: such pairs with an offset during the ramp
-    are not skipped.
-    """
-    lb = g_ref[k] - disp_el[i] - disp_el[j]
-    if lb <= _LB_TOL * (radius[i] + radius[j]):
-        return False
-    if off[k] != 0.0 and off_weight != off_weight_prev and not p_gap[k] >= 0.0:
-        return False  # the ramp work would need the previous gap (below 0 or unknown: NaN)
-    p_gap[k] = lb
-    geff[k] = lb
-    p_fn[k] = 0.0
-    return True
-
-
 @njit(cache=True, inline="always")
 def _prev_power(k, elements, pairs, v, p_fd, p_ft, p_n, p_s, p_t):
     """Power of pair k's damping and of its friction force of the last evaluation at velocities v.
@@ -611,19 +590,33 @@ def _pair_forces(
     e_off = 0.0
     # --- pass 1: the previous step's second half of work; closest points, gaps, normals
     for k in prange(n_p):  # serial here, threads in _pair_forces_par
+        # (no helper calls taking arrays per pair: numba's reference counting of each array
+        # argument costs more than the arithmetic)
         w[k] = 0.0
-        pd, pf = _prev_power(k, elements, pairs, v, p_fd, p_ft, p_n, p_s, p_t)
-        q_d0[k] = -0.5 * dt * pd
-        q_f0[k] = -0.5 * dt * pf
+        q_d0[k] = 0.0
+        q_f0[k] = 0.0
+        if p_fd[k] != 0.0 or p_ft[k, 0] != 0.0 or p_ft[k, 1] != 0.0 or p_ft[k, 2] != 0.0:
+            pd, pf = _prev_power(k, elements, pairs, v, p_fd, p_ft, p_n, p_s, p_t)
+            q_d0[k] = -0.5 * dt * pd
+            q_f0[k] = -0.5 * dt * pf
         i = pairs[k, 0]
         j = pairs[k, 1]
-        if _provably_apart(k, i, j, g_ref, disp_el, radius, off, off_weight, off_weight_prev, p_gap, geff, p_fn):
+        # provably apart: the gap is >= g_ref - disp_el[i] - disp_el[j] (each point of a segment
+        # moves by at most its nodes' largest displacement); a positive bound means no force and
+        # no ramp work, unless the previous gap is negative or unknown (NaN) during a ramp-out
+        lb = g_ref[k] - disp_el[i] - disp_el[j]
+        if lb > _LB_TOL * (radius[i] + radius[j]) and not (
+                off[k] != 0.0 and off_weight != off_weight_prev and not p_gap[k] >= 0.0):
+            p_gap[k] = lb
+            geff[k] = lb
+            p_fn[k] = 0.0
             continue
         a0 = elements[i, 0]
         a1 = elements[i, 1]
         b0 = elements[j, 0]
         b1 = elements[j, 1]
-        s, t = _closest_params_idx(x, a0, a1, b0, b1)
+        s, t = _closest_params(x[a0, 0], x[a0, 1], x[a0, 2], x[a1, 0], x[a1, 1], x[a1, 2],
+                               x[b0, 0], x[b0, 1], x[b0, 2], x[b1, 0], x[b1, 1], x[b1, 2])
         if s < _SNAP:
             s = 0.0
         elif s > 1.0 - _SNAP:
