@@ -88,13 +88,17 @@ def _bundle_bcs(nf, nn, strain=0.01, duration_s=1e-4):
             ReferencePoint(top, displacement=SmoothRamp((0, 0, strain * 3 * R * (nn - 1)), duration_s))]
 
 
-def table_b(sizes, n_el, n_steps):
-    """Full explicit steps of a twisted bundle in tension, with and without contact."""
+def table_b(sizes, n_el, n_steps, pairing="nodes", chunks=10):
+    """Full explicit steps of a twisted bundle in tension, with and without contact.
+
+    Time per step = the best of ``chunks`` chunks of ``n_steps / chunks`` steps (the shared
+    machine preempts; the best chunk is the code's own cost).
+    """
     from solver import Simulation
     from solver.contact import BeamContact
 
-    print(f"\nB. full explicit steps, twisted bundle in tension (touching fibres, mu = 0.3), {n_el} elements "
-          "per fibre, mass scaling 1e4")
+    print(f"\nB. full explicit steps, twisted bundle in tension (touching fibres, mu = 0.3, pairing {pairing!r}), "
+          f"{n_el} elements per fibre, mass scaling 1e4; best of {chunks} chunks of {n_steps // chunks} steps")
     print(f"{'fibres':>7} {'elements':>9} {'no contact us/step':>19} {'contact us/step':>16} {'ratio':>6} "
           f"{'search %':>9} {'pairs+forces %':>15} {'active':>7} {'rebuilds':>8}")
     rows = []
@@ -102,7 +106,8 @@ def table_b(sizes, n_el, n_steps):
         s, nn = _bundle_system(nf, n_el, 1.0)
         res = {}
         for with_contact in (False, True):
-            c = BeamContact(friction=0.3, overclosure="ramp", overclosure_ramp_s=2e-5) if with_contact else None
+            c = (BeamContact(friction=0.3, overclosure="ramp", overclosure_ramp_s=2e-5, pairing=pairing)
+                 if with_contact else None)
             sim = Simulation(s, _bundle_bcs(nf, nn), [c] if c else [], mass_scaling=1e4, damping_per_s=1e5,
                              energy_tolerance=10.0,  # timing only (accuracy: solver/verify/contact_cases.py)
                              check_every=50)
@@ -110,13 +115,16 @@ def table_b(sizes, n_el, n_steps):
             if c:
                 c.search_time_s = c.force_time_s = 0.0
                 r0 = c.n_rebuilds
-            t0 = time.perf_counter()
-            sim.step(n_steps)
-            wall = (time.perf_counter() - t0) / n_steps
-            res[with_contact] = (wall, c, (c.n_rebuilds - r0) if c else 0, sim)
-        w0, _, _, _ = res[False]
-        w1, c, nreb, sim = res[True]
-        tot = w1 * n_steps
+            per = max(1, n_steps // chunks)
+            best = np.inf
+            t_all = time.perf_counter()
+            for _ in range(chunks):
+                t0 = time.perf_counter()
+                sim.step(per)
+                best = min(best, (time.perf_counter() - t0) / per)
+            res[with_contact] = (best, c, (c.n_rebuilds - r0) if c else 0, sim, time.perf_counter() - t_all)
+        w0 = res[False][0]
+        w1, c, nreb, sim, tot = res[True]  # shares: of the whole contact run's wall time
         rows.append((nf, s.n_elements, w0, w1))
         print(f"{nf:7d} {s.n_elements:9d} {w0 * 1e6:19.1f} {w1 * 1e6:16.1f} {w1 / w0:6.2f} "
               f"{100 * c.search_time_s / tot:9.1f} {100 * c.force_time_s / tot:15.1f} {c.n_active:7d} {nreb:8d}")
@@ -204,12 +212,13 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--tables", default="ABC")
+    ap.add_argument("--pairing", default="nodes", choices=("nodes", "groups"), help="table B contact pairing")
     args = ap.parse_args(argv)
     sizes = [10, 30, 100] if args.quick else [10, 30, 100, 300]
     if "A" in args.tables:
         table_a(sizes, 50, 200 if args.quick else 500)
     if "B" in args.tables:
-        table_b(sizes, 50, 100 if args.quick else 300)
+        table_b(sizes, 50, 100 if args.quick else 300, pairing=args.pairing)
     if "C" in args.tables:
         table_c(n_steps=20 if args.quick else 60)
 

@@ -82,74 +82,57 @@ _SNAP = 1e-9  # closest-point parameters this close to an end count as clamped t
 _KINK_ZONE = 0.25  # neighbouring minima with feet this close (parameter) to their shared node merge
 
 
-@njit(cache=True)
-def _drop_clamped(x, e, end, elements, nbr_node, drop_end, qx, qy, qz):
-    """Whether a contact clamped to end ``end`` of element ``e`` (partner point q) is left out.
+@njit(cache=True, inline="always")
+def _closer_past_node(px, py, pz, fx, fy, fz, qx, qy, qz):
+    """Whether the neighbour element (node p to far node f) comes closer to point q than p.
 
-    At a node p shared by elements e (lower index) and e' (higher index) one
-    contact at most is kept: e' never keeps a contact clamped to p; e keeps it
-    unless e' comes closer to q, i.e. ``(q - p) . (p' - p) > SNAP |p' - p|^2``
-    (p' the far node of e'). Past that threshold the closest point of e' lies
-    at a parameter above ``SNAP`` (the distance is convex along e' with
-    curvature <= 2 |p' - p|^2), so e' keeps it as an interior contact: the
-    decision never drops both and is immune to round-off at symmetric crossings.
+    Node rule for a contact clamped to node p shared by elements e (lower index) and e'
+    (higher index, far node f): one contact at most is kept. e' never keeps a contact
+    clamped to p (``drop_end``); e keeps it unless e' comes closer to q, i.e.
+    ``(q - p) . (f - p) > SNAP |f - p|^2``. Past that threshold the closest point of e' lies
+    at a parameter above ``SNAP`` (the distance is convex along e' with curvature
+    <= 2 |f - p|^2), so e' keeps it as an interior contact: the decision never drops both
+    and is immune to round-off at symmetric crossings. Scalars only (see ``_pair_forces``).
     """
-    if drop_end[e, end]:
-        return True
-    nb = nbr_node[e, end]
-    if nb < 0:
-        return False
-    p = elements[e, end]
-    ux = x[nb, 0] - x[p, 0]
-    uy = x[nb, 1] - x[p, 1]
-    uz = x[nb, 2] - x[p, 2]
-    dot = (qx - x[p, 0]) * ux + (qy - x[p, 1]) * uy + (qz - x[p, 2]) * uz
+    ux = fx - px
+    uy = fy - py
+    uz = fz - pz
+    dot = (qx - px) * ux + (qy - py) * uy + (qz - pz) * uz
     return dot > _SNAP * (ux * ux + uy * uy + uz * uz)
 
 
-@njit(cache=True)
-def _deeper_neighbour(x, e, s_e, elements, nbr_node, cx, cy, cz, q0, q1, d):
-    """Whether a neighbour of element ``e`` has a deeper interior contact with segment q0q1.
+@njit(cache=True, inline="always")
+def _deeper_past_node(px, py, pz, fx, fy, fz, cx, cy, cz, q0x, q0y, q0z, q1x, q1y, q1z, d, wins_tie):
+    """Whether the neighbour element (node p to far node f) has a deeper interior contact with
+    segment q0q1 than the distance ``d`` found on this element (partner point c).
 
-    At a concave kink of a polyline the distance to a partner has two interior
-    minima near the shared node p, one on each element; only the deeper one is
-    a contact (the smooth fibre has one). Checked for each end of ``e`` with a
-    neighbour, not clamped there, where the partner point c lies on the
-    neighbour's side of p (gate ``cos > -0.05``); ties go to the lower node index.
-    Keeping the deeper minimum makes the contact energy continuous when the
-    second minimum appears at p (it appears shallower) or the two swap.
-    Only minima whose feet both lie within ``_KINK_ZONE`` (parameter) of p are
-    merged: feet farther apart sample a line contact (a fibre wrapped round its
-    partner, feet at the element middles) and both count. The feet reach that
-    distance only for bending radii near twice the centreline distance.
+    At a concave kink of a polyline the distance to a partner has two interior minima near
+    the shared node p, one on each element; only the deeper one is a contact (the smooth
+    fibre has one). Checked where the partner point c lies on the neighbour's side of p
+    (gate ``cos > -0.05``); ties go to the neighbour if ``wins_tie`` (lower node index).
+    Keeping the deeper minimum makes the contact energy continuous when the second minimum
+    appears at p (it appears shallower) or the two swap. Only minima whose feet both lie
+    within ``_KINK_ZONE`` (parameter) of p are merged (the caller checks this element's
+    foot): feet farther apart sample a line contact (a fibre wrapped round its partner,
+    feet at the element middles) and both count. Scalars only (see ``_pair_forces``).
     """
-    for end in range(2):
-        nb = nbr_node[e, end]
-        if nb < 0:
-            continue
-        own = s_e if end == 0 else 1.0 - s_e  # parameter distance of this foot from p
-        if own == 0.0 or own > _KINK_ZONE:
-            continue
-        p = elements[e, end]
-        ux = x[nb, 0] - x[p, 0]
-        uy = x[nb, 1] - x[p, 1]
-        uz = x[nb, 2] - x[p, 2]
-        wx = cx - x[p, 0]
-        wy = cy - x[p, 1]
-        wz = cz - x[p, 2]
-        dot = wx * ux + wy * uy + wz * uz
-        if dot <= -0.05 * np.sqrt((ux * ux + uy * uy + uz * uz) * (wx * wx + wy * wy + wz * wz)):
-            continue
-        a, b = _closest_params_idx(x, p, nb, q0, q1)
-        if a <= _SNAP or a > _KINK_ZONE:
-            continue  # clamped at p (no separate minimum), or a line contact (both count)
-        dx = (x[p, 0] + a * ux) - (x[q0, 0] + b * (x[q1, 0] - x[q0, 0]))
-        dy = (x[p, 1] + a * uy) - (x[q0, 1] + b * (x[q1, 1] - x[q0, 1]))
-        dz = (x[p, 2] + a * uz) - (x[q0, 2] + b * (x[q1, 2] - x[q0, 2]))
-        dn = np.sqrt(dx * dx + dy * dy + dz * dz)
-        if dn < d or (dn == d and nb < elements[e, 1 - end]):
-            return True
-    return False
+    ux = fx - px
+    uy = fy - py
+    uz = fz - pz
+    wx = cx - px
+    wy = cy - py
+    wz = cz - pz
+    dot = wx * ux + wy * uy + wz * uz
+    if dot <= -0.05 * np.sqrt((ux * ux + uy * uy + uz * uz) * (wx * wx + wy * wy + wz * wz)):
+        return False
+    a, b = _closest_params(px, py, pz, fx, fy, fz, q0x, q0y, q0z, q1x, q1y, q1z)
+    if a <= _SNAP or a > _KINK_ZONE:
+        return False  # clamped at p (no separate minimum), or a line contact (both count)
+    dx = (px + a * ux) - (q0x + b * (q1x - q0x))
+    dy = (py + a * uy) - (q0y + b * (q1y - q0y))
+    dz = (pz + a * uz) - (q0z + b * (q1z - q0z))
+    dn = np.sqrt(dx * dx + dy * dy + dz * dz)
+    return dn < d or (dn == d and wins_tie)
 
 
 @njit(cache=True)
@@ -541,8 +524,8 @@ def _pair_forces(
     sw_a, sw_b : (P,) float64 — side weights ``a_G`` of those two groups (``sw_a + sw_b = 1``).
     use_groups : bool — True: the group-minimum potential above; False: the node rules
         (weight 1 or 0): a contact clamped to a shared node is kept by one element only
-        (``drop_end``, ``nbr_node``: see :func:`_drop_clamped`) and of two minima at a concave
-        kink only the deeper (:func:`_deeper_neighbour`). The rules count a contact at a node
+        (``drop_end``, ``nbr_node``: see :func:`_closer_past_node`) and of two minima at a concave
+        kink only the deeper (:func:`_deeper_past_node`). The rules count a contact at a node
         exactly once, but switch contacts on and off at a finite depth where minima of
         kinked chains swap (energy appears without work).
     drop_end : (E, 2) bool; nbr_node : (E, 2) int64 — node-rule inputs (unused with groups).
@@ -683,14 +666,37 @@ def _pair_forces(
             cjx = cix - cx
             cjy = ciy - cy
             cjz = ciz - cz
+            # node rules (array reads here, scalar helpers: see the note at pass 1)
             dropped = False
-            if s == 0.0 or s == 1.0:
-                dropped = _drop_clamped(x, i, 0 if s == 0.0 else 1, elements, nbr_node, drop_end, cjx, cjy, cjz)
-            if not dropped and (t == 0.0 or t == 1.0):
-                dropped = _drop_clamped(x, j, 0 if t == 0.0 else 1, elements, nbr_node, drop_end, cix, ciy, ciz)
-            if not dropped and geff[k] < 0.0:
-                dropped = (_deeper_neighbour(x, i, s, elements, nbr_node, cjx, cjy, cjz, b0, b1, d)
-                           or _deeper_neighbour(x, j, t, elements, nbr_node, cix, ciy, ciz, a0, a1, d))
+            for side in range(2):  # a contact clamped to an element end (see _closer_past_node)
+                e = i if side == 0 else j
+                u = s if side == 0 else t
+                if dropped or (u != 0.0 and u != 1.0):
+                    continue
+                end = 0 if u == 0.0 else 1
+                nb = nbr_node[e, end]
+                if drop_end[e, end]:
+                    dropped = True
+                elif nb >= 0:
+                    p = elements[e, end]
+                    qx, qy, qz = (cjx, cjy, cjz) if side == 0 else (cix, ciy, ciz)
+                    dropped = _closer_past_node(x[p, 0], x[p, 1], x[p, 2], x[nb, 0], x[nb, 1], x[nb, 2],
+                                                qx, qy, qz)
+            for side in range(2 if not dropped and geff[k] < 0.0 else 0):  # two minima at a kink
+                e = i if side == 0 else j
+                u = s if side == 0 else t
+                q0 = b0 if side == 0 else a0
+                q1 = b1 if side == 0 else a1
+                qx, qy, qz = (cjx, cjy, cjz) if side == 0 else (cix, ciy, ciz)
+                for end in range(2):
+                    nb = nbr_node[e, end]
+                    own = u if end == 0 else 1.0 - u  # parameter distance of this foot from the node
+                    if dropped or nb < 0 or own == 0.0 or own > _KINK_ZONE:
+                        continue
+                    p = elements[e, end]
+                    dropped = _deeper_past_node(
+                        x[p, 0], x[p, 1], x[p, 2], x[nb, 0], x[nb, 1], x[nb, 2], qx, qy, qz,
+                        x[q0, 0], x[q0, 1], x[q0, 2], x[q1, 0], x[q1, 1], x[q1, 2], d, nb < elements[e, 1 - end])
             w[k] = 0.0 if dropped else 1.0
     # --- pass 2: the minimising pair of each group (ties: lowest pair index)
     gmin = np.full(n_grp, np.inf)
