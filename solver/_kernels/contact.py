@@ -11,12 +11,22 @@ Cost
   number of neighbours per cell. Never all-pairs. Run only when some node has
   moved more than skin / 2 since the last build, up to a common translation
   (Verlet list; :func:`_element_displacements`).
-* ``_pair_forces`` — O(P) in candidate pairs, serial. Cheap exits keep most pairs
-  short: a pair whose gap at the build minus its nodes' displacements since then
-  (up to a common translation) is positive skips the closest points
-  (the bound test in pass 1); a pair found apart (and without overclosure ramp work)
-  skips the normal and the node rules. The scatter to nodes is a serial
-  O(P_active) loop (no atomics, deterministic).
+* ``_pair_forces`` — O(P) in candidate pairs, serial (``_pair_forces_par``: the same body
+  over numba threads, same results; slower than serial on the shared, oversubscribed
+  2-core machine). Cheap exits keep most pairs short: a pair whose gap at the build minus
+  its nodes' displacements since then (up to a common translation) is positive skips the
+  closest points (the bound test in pass 1); a pair found apart (and without overclosure
+  ramp work) skips the normal and the node rules. The damping and friction work of the
+  previous step's forces is booked per pair (no nodal scatter). The loop bodies call no
+  helper taking arrays: numba reference-counts each array argument per call, which cost
+  more than the arithmetic (a per-pair helper with ~25 array arguments made the kernel
+  ~10x slower; the node rules' helpers take scalars). The scatter to nodes is a serial
+  O(P) loop (no atomics, deterministic).
+* In touching bundles the candidate pairs are genuine: parallel neighbours overlap ~3
+  elements of each of ~6 neighbour fibres (P ~ 8 E, ~40 % penetrating, the rest within a
+  fraction of a radius; a smaller skin barely removes pairs), so the closest points alone
+  cost about one contact-free beam step (twisted 100-fibre bundle: 0.6 ms for 38 600
+  pairs against 0.54 ms per beam step).
 See ``benchmarks/bench_contact.py`` for measured times per step.
 """
 
