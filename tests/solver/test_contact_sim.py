@@ -25,6 +25,9 @@ def test_verification_case_quick(name):
     if name.startswith("capstan"):
         # the load phase slides backwards: T_A / T_B = exp(mu theta) as well (looser: dynamic)
         assert all(r["backward_error"] < 0.05 for r in rows)
+    if name == "capstan-fibre":  # both pairings, energy balance closed
+        assert sorted({r["pairing"] for r in rows}) == ["groups", "nodes"]
+        assert all(r["energy_balance_error"] < 1e-6 for r in rows)
     if name == "stick-slip":
         r = rows[0]
         assert r["stick_displacement_m"] < r["stick_limit_m"]  # elastic stick below mu N
@@ -181,14 +184,6 @@ def test_history_row_matches_outputs():
     assert last["nodes_in_contact"] == int(o["nodes_in_contact"])
     assert last["friction_dissipated_J"] == pytest.approx(c.energies()["friction_dissipated_J"])
     assert [r["friction_dissipated_J"] for r in rows] == sorted(r["friction_dissipated_J"] for r in rows)
-
-
-def test_capstan_fibre_runs_both_pairings():
-    rows = CASES["capstan-fibre"](True)
-    assert sorted({r["pairing"] for r in rows}) == ["groups", "nodes"]
-    for r in rows:
-        assert r["passed"], r
-        assert r["energy_balance_error"] < 1e-6, r
 
 
 def test_group_side_weights_fine_side_carries_a_coarse_partner():
