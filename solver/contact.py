@@ -634,7 +634,7 @@ class BeamContact:
         self._p_gap = np.full(p, np.nan)
         self._p_fd = np.zeros(p)
         self._g_ref = np.zeros(p)  # gaps at the last build [m] (filled by _rebuild / set_state)
-        self._work = np.empty((7, p))  # scratch of the pair kernel
+        self._work = np.empty((2, p))  # scratch of the pair kernel
         self.n_active = 0
 
     def _rebuild(self, x: np.ndarray) -> None:

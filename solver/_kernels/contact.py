@@ -556,7 +556,7 @@ def _pair_forces(
         distance moves at most by its nodes' displacements) and skipped: no closest points,
         ``p_gap`` holds that positive lower bound, ``p_s``, ``p_t``, ``p_n`` keep stale
         values (its forces are 0, as they would be). The results are unchanged.
-    work : (7, P) float64 scratch (no allocation per step).
+    work : (2, P) float64 scratch (no allocation per step).
 
     Returns
     -------
@@ -568,30 +568,29 @@ def _pair_forces(
         the caller books that half with :func:`_pending_work`. A stick spring released when
         its pair stops minimising a group counts as dissipated.
 
-    Each pair writes only its own entries, and its energy terms into ``work``, summed in pair
-    order afterwards: :func:`_pair_forces_par` runs passes 1 and 3 over threads with the
-    same results.
+    Each pair writes only its own entries and adds its energy terms to sums:
+    :func:`_pair_forces_par` runs passes 1 and 3 over threads with the same forces (the
+    energies are reductions there, equal up to round-off).
     """
     n_p = pairs.shape[0]
     geff = work[0]
     w = work[1]
-    q_d = work[2]  # per pair: damping work, friction work, stored energy
-    q_f = work[3]
-    q_e = work[4]
-    q_d0 = work[5]  # previous step's second halves
-    q_f0 = work[6]
+    e_d_prev = 0.0  # previous step's second halves of damping and friction work
+    e_f_prev = 0.0
     e_off = 0.0
     # --- pass 1: the previous step's second half of work; closest points, gaps, normals
     for k in prange(n_p):  # serial here, threads in _pair_forces_par
         # (no helper calls taking arrays per pair: numba's reference counting of each array
         # argument costs more than the arithmetic)
         w[k] = 0.0
-        q_d0[k] = 0.0
-        q_f0[k] = 0.0
+        dd = 0.0
+        df = 0.0
         if p_fd[k] != 0.0 or p_ft[k, 0] != 0.0 or p_ft[k, 1] != 0.0 or p_ft[k, 2] != 0.0:
             pd, pf = _prev_power(k, elements, pairs, v, p_fd, p_ft, p_n, p_s, p_t)
-            q_d0[k] = -0.5 * dt * pd
-            q_f0[k] = -0.5 * dt * pf
+            dd = -0.5 * dt * pd
+            df = -0.5 * dt * pf
+        e_d_prev += dd
+        e_f_prev += df
         i = pairs[k, 0]
         j = pairs[k, 1]
         # provably apart: the gap is >= g_ref - disp_el[i] - disp_el[j] (each point of a segment
@@ -724,11 +723,14 @@ def _pair_forces(
             w[k] += sw_b[k]
         e_off += w[k] * p_fn[k]  # ramp-out work of the group terms this pair carries
     # --- pass 3: forces of the pairs that minimise a group and penetrate
+    e_el = 0.0
+    e_damp = 0.0
+    e_fric = 0.0
     for k in prange(n_p):
-        q_e[k] = 0.0
-        q_d[k] = 0.0
+        qe = 0.0
+        qd = 0.0
         if w[k] == 0.0 or geff[k] >= 0.0:
-            q_f[k] = 0.5 * kt * (ut[k, 0] ** 2 + ut[k, 1] ** 2 + ut[k, 2] ** 2)  # stick spring released
+            qf = 0.5 * kt * (ut[k, 0] ** 2 + ut[k, 1] ** 2 + ut[k, 2] ** 2)  # stick spring released
             p_fn[k] = 0.0
             p_fd[k] = 0.0
             p_ft[k, 0] = 0.0
@@ -738,79 +740,77 @@ def _pair_forces(
             ut[k, 1] = 0.0
             ut[k, 2] = 0.0
             slip[k] = False
-            continue
-        i = pairs[k, 0]
-        j = pairs[k, 1]
-        a0 = elements[i, 0]
-        a1 = elements[i, 1]
-        b0 = elements[j, 0]
-        b1 = elements[j, 1]
-        s = p_s[k]
-        t = p_t[k]
-        nx = p_n[k, 0]
-        ny = p_n[k, 1]
-        nz = p_n[k, 2]
-        kw = w[k] * kn
-        # relative velocity of the closest point of i with respect to that of j
-        vx = (v[a0, 0] + s * (v[a1, 0] - v[a0, 0])) - (v[b0, 0] + t * (v[b1, 0] - v[b0, 0]))
-        vy = (v[a0, 1] + s * (v[a1, 1] - v[a0, 1])) - (v[b0, 1] + t * (v[b1, 1] - v[b0, 1]))
-        vz = (v[a0, 2] + s * (v[a1, 2] - v[a0, 2])) - (v[b0, 2] + t * (v[b1, 2] - v[b0, 2]))
-        vn = vx * nx + vy * ny + vz * nz
-        mi = (1.0 - s) * node_mass[a0] + s * node_mass[a1]
-        mj = (1.0 - t) * node_mass[b0] + t * node_mass[b1]
-        meff = mi * mj / (mi + mj) if mi + mj > 0.0 else 0.0
-        f_el = -kw * geff[k]
-        f_d = -2.0 * zeta * np.sqrt(kw * meff) * vn
-        fn = f_el + f_d
-        if fn < 0.0:  # no adhesion: damping may not pull
-            f_d = -f_el
-            fn = 0.0
-        p_fn[k] = fn
-        p_fd[k] = f_d
-        q_e[k] = 0.5 * kw * geff[k] * geff[k]
-        q_d[k] = -0.5 * f_d * vn * dt
-        q_f[k] = 0.0
-        # --- friction: elastic stick spring with Coulomb cap ---
-        vtx = vx - vn * nx
-        vty = vy - vn * ny
-        vtz = vz - vn * nz
-        ux = ut[k, 0]
-        uy = ut[k, 1]
-        uz = ut[k, 2]
-        ux, uy, uz, new2 = _tangent_spring(ux, uy, uz, nx, ny, nz)
-        e_t_old = 0.5 * kt * new2
-        ux += vtx * dt
-        uy += vty * dt
-        uz += vtz * dt
-        if mu_s > 0.0 or mu_k > 0.0:
-            ct = 2.0 * zeta * np.sqrt(kt * meff)
-            ftx, fty, ftz, ux, uy, uz, slip[k] = _coulomb(
-                ux, uy, uz, vtx, vty, vtz, kt, ct, (mu_k if slip[k] else mu_s) * fn)
-            e_t_new = 0.5 * kt * (ux * ux + uy * uy + uz * uz)
-            # work done against friction (first half, see Returns) minus the change of stored
-            # spring energy
-            q_f[k] = -0.5 * (ftx * vtx + fty * vty + ftz * vtz) * dt - (e_t_new - e_t_old)
-            q_e[k] += e_t_new
         else:
-            ftx = 0.0
-            fty = 0.0
-            ftz = 0.0
-            ux = 0.0
-            uy = 0.0
-            uz = 0.0
-        ut[k, 0] = ux
-        ut[k, 1] = uy
-        ut[k, 2] = uz
-        p_ft[k, 0] = ftx
-        p_ft[k, 1] = fty
-        p_ft[k, 2] = ftz
-    e_el = 0.0
-    e_damp = 0.0
-    e_fric = 0.0
-    for k in range(n_p):
-        e_el += q_e[k]
-        e_damp += q_d0[k] + q_d[k]
-        e_fric += q_f0[k] + q_f[k]
+            i = pairs[k, 0]
+            j = pairs[k, 1]
+            a0 = elements[i, 0]
+            a1 = elements[i, 1]
+            b0 = elements[j, 0]
+            b1 = elements[j, 1]
+            s = p_s[k]
+            t = p_t[k]
+            nx = p_n[k, 0]
+            ny = p_n[k, 1]
+            nz = p_n[k, 2]
+            kw = w[k] * kn
+            # relative velocity of the closest point of i with respect to that of j
+            vx = (v[a0, 0] + s * (v[a1, 0] - v[a0, 0])) - (v[b0, 0] + t * (v[b1, 0] - v[b0, 0]))
+            vy = (v[a0, 1] + s * (v[a1, 1] - v[a0, 1])) - (v[b0, 1] + t * (v[b1, 1] - v[b0, 1]))
+            vz = (v[a0, 2] + s * (v[a1, 2] - v[a0, 2])) - (v[b0, 2] + t * (v[b1, 2] - v[b0, 2]))
+            vn = vx * nx + vy * ny + vz * nz
+            mi = (1.0 - s) * node_mass[a0] + s * node_mass[a1]
+            mj = (1.0 - t) * node_mass[b0] + t * node_mass[b1]
+            meff = mi * mj / (mi + mj) if mi + mj > 0.0 else 0.0
+            f_el = -kw * geff[k]
+            f_d = -2.0 * zeta * np.sqrt(kw * meff) * vn
+            fn = f_el + f_d
+            if fn < 0.0:  # no adhesion: damping may not pull
+                f_d = -f_el
+                fn = 0.0
+            p_fn[k] = fn
+            p_fd[k] = f_d
+            qe = 0.5 * kw * geff[k] * geff[k]
+            qd = -0.5 * f_d * vn * dt
+            qf = 0.0
+            # --- friction: elastic stick spring with Coulomb cap ---
+            vtx = vx - vn * nx
+            vty = vy - vn * ny
+            vtz = vz - vn * nz
+            ux = ut[k, 0]
+            uy = ut[k, 1]
+            uz = ut[k, 2]
+            ux, uy, uz, new2 = _tangent_spring(ux, uy, uz, nx, ny, nz)
+            e_t_old = 0.5 * kt * new2
+            ux += vtx * dt
+            uy += vty * dt
+            uz += vtz * dt
+            if mu_s > 0.0 or mu_k > 0.0:
+                ct = 2.0 * zeta * np.sqrt(kt * meff)
+                ftx, fty, ftz, ux, uy, uz, slip[k] = _coulomb(
+                    ux, uy, uz, vtx, vty, vtz, kt, ct, (mu_k if slip[k] else mu_s) * fn)
+                e_t_new = 0.5 * kt * (ux * ux + uy * uy + uz * uz)
+                # work done against friction (first half, see Returns) minus the change of stored
+                # spring energy
+                qf = -0.5 * (ftx * vtx + fty * vty + ftz * vtz) * dt - (e_t_new - e_t_old)
+                qe += e_t_new
+            else:
+                ftx = 0.0
+                fty = 0.0
+                ftz = 0.0
+                ux = 0.0
+                uy = 0.0
+                uz = 0.0
+            ut[k, 0] = ux
+            ut[k, 1] = uy
+            ut[k, 2] = uz
+            p_ft[k, 0] = ftx
+            p_ft[k, 1] = fty
+            p_ft[k, 2] = ftz
+        e_el += qe
+        e_damp += qd
+        e_fric += qf
+    e_damp += e_d_prev
+    e_fric += e_f_prev
     return e_el, e_damp, e_fric, e_off
 
 

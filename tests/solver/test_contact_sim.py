@@ -213,7 +213,7 @@ def test_capstan_fibre_groups_with_shared_weights_breaks_the_balance(monkeypatch
 
 
 def test_parallel_pair_kernel_gives_the_serial_results():
-    # passes 1 and 3 over threads, energy terms summed in pair order: bit-identical
+    # passes 1 and 3 over threads: the same forces (bit-identical), energies are reductions
     runs = []
     for par in (False, True):
         x0, el, fib = twisted_bundle(7, 12, radius_m=R, compaction=0.98)
@@ -227,4 +227,6 @@ def test_parallel_pair_kernel_gives_the_serial_results():
     (x0_, e0, a0), (x1, e1, a1) = runs
     assert a0 > 10 and a0 == a1
     assert np.array_equal(x0_, x1)
-    assert e0 == e1
+    assert e0.keys() == e1.keys()
+    for key in e0:
+        assert e1[key] == pytest.approx(e0[key], rel=1e-12, abs=1e-12 * abs(e0["external_work_J"])), key
