@@ -369,10 +369,24 @@ def _build_pairs(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, ex
                     q += 1
                     a = min(i, j)
                     b = max(i, j)
-                    if _excluded(a, b, elements, elem_fibre, elem_s_lo, elem_s_hi, radius, exclusion_factor):
-                        continue
-                    if _surface_distance(x, elements, radius, a, b) > skin:
-                        continue
+                    # (inline, no helpers taking arrays per candidate: see _pair_forces)
+                    a0 = elements[a, 0]
+                    a1 = elements[a, 1]
+                    b0 = elements[b, 0]
+                    b1 = elements[b, 1]
+                    if a0 == b0 or a0 == b1 or a1 == b0 or a1 == b1:
+                        continue  # sharing a node (as _excluded)
+                    if elem_fibre[a] == elem_fibre[b] and (
+                            max(elem_s_lo[a], elem_s_lo[b]) - min(elem_s_hi[a], elem_s_hi[b])
+                            < exclusion_factor * (radius[a] + radius[b])):
+                        continue  # close along one fibre (as _excluded)
+                    sa, tb = _closest_params(x[a0, 0], x[a0, 1], x[a0, 2], x[a1, 0], x[a1, 1], x[a1, 2],
+                                             x[b0, 0], x[b0, 1], x[b0, 2], x[b1, 0], x[b1, 1], x[b1, 2])
+                    ex = (x[a0, 0] + sa * (x[a1, 0] - x[a0, 0])) - (x[b0, 0] + tb * (x[b1, 0] - x[b0, 0]))
+                    ey = (x[a0, 1] + sa * (x[a1, 1] - x[a0, 1])) - (x[b0, 1] + tb * (x[b1, 1] - x[b0, 1]))
+                    ez = (x[a0, 2] + sa * (x[a1, 2] - x[a0, 2])) - (x[b0, 2] + tb * (x[b1, 2] - x[b0, 2]))
+                    if np.sqrt(ex * ex + ey * ey + ez * ez) - radius[a] - radius[b] > skin:
+                        continue  # surfaces farther apart than the skin (as _surface_distance)
                     if n_p == cap:
                         cap *= 2
                         grown = np.empty((cap, 2), np.int64)
