@@ -11,16 +11,28 @@ Cost
   number of neighbours per cell. Never all-pairs. Run only when some node has
   moved more than skin / 2 since the last build, up to a common translation
   (Verlet list; :func:`_element_displacements`).
-* ``_pair_forces`` — O(P) in candidate pairs, serial. Cheap exits keep most pairs
-  short: a pair whose gap at the build minus its nodes' displacements since then
-  (up to a common translation) is positive skips the closest points
-  (``_provably_apart``); a pair found apart (and without overclosure ramp work)
-  skips the normal and the node rules. The scatter to nodes is a serial
-  O(P_active) loop (no atomics, deterministic).
+* ``_pair_forces`` — O(P) in candidate pairs, serial (``_pair_forces_par``: the same body
+  over numba threads, same results; slower than serial on the shared, oversubscribed
+  2-core machine). Cheap exits keep most pairs short: a pair whose gap at the build minus
+  its nodes' displacements since then (up to a common translation) is positive skips the
+  closest points (the bound test in pass 1); a pair found apart (and without overclosure
+  ramp work) skips the normal and the node rules. The damping and friction work of the
+  previous step's forces is booked per pair (no nodal scatter). The loop bodies call no
+  helper taking arrays: numba reference-counts each array argument per call, which cost
+  more than the arithmetic (a per-pair helper with ~25 array arguments made the kernel
+  ~10x slower; the node rules' helpers take scalars). The scatter to nodes is a serial
+  O(P) loop (no atomics, deterministic).
+* In touching bundles the candidate pairs are genuine: parallel neighbours overlap ~3
+  elements of each of ~6 neighbour fibres (P ~ 8 E, ~40 % penetrating, the rest within a
+  fraction of a radius; a smaller skin barely removes pairs), so the closest points alone
+  cost about one contact-free beam step (twisted 100-fibre bundle: 0.6 ms for 38 600
+  pairs against 0.54 ms per beam step).
 See ``benchmarks/bench_contact.py`` for measured times per step.
 """
 
 from __future__ import annotations
+
+import types
 
 import numpy as np
 from numba import njit, prange  # noqa: F401  (prange: serial range in non-parallel kernels)
@@ -80,74 +92,57 @@ _SNAP = 1e-9  # closest-point parameters this close to an end count as clamped t
 _KINK_ZONE = 0.25  # neighbouring minima with feet this close (parameter) to their shared node merge
 
 
-@njit(cache=True)
-def _drop_clamped(x, e, end, elements, nbr_node, drop_end, qx, qy, qz):
-    """Whether a contact clamped to end ``end`` of element ``e`` (partner point q) is left out.
+@njit(cache=True, inline="always")
+def _closer_past_node(px, py, pz, fx, fy, fz, qx, qy, qz):
+    """Whether the neighbour element (node p to far node f) comes closer to point q than p.
 
-    At a node p shared by elements e (lower index) and e' (higher index) one
-    contact at most is kept: e' never keeps a contact clamped to p; e keeps it
-    unless e' comes closer to q, i.e. ``(q - p) . (p' - p) > SNAP |p' - p|^2``
-    (p' the far node of e'). Past that threshold the closest point of e' lies
-    at a parameter above ``SNAP`` (the distance is convex along e' with
-    curvature <= 2 |p' - p|^2), so e' keeps it as an interior contact: the
-    decision never drops both and is immune to round-off at symmetric crossings.
+    Node rule for a contact clamped to node p shared by elements e (lower index) and e'
+    (higher index, far node f): one contact at most is kept. e' never keeps a contact
+    clamped to p (``drop_end``); e keeps it unless e' comes closer to q, i.e.
+    ``(q - p) . (f - p) > SNAP |f - p|^2``. Past that threshold the closest point of e' lies
+    at a parameter above ``SNAP`` (the distance is convex along e' with curvature
+    <= 2 |f - p|^2), so e' keeps it as an interior contact: the decision never drops both
+    and is immune to round-off at symmetric crossings. Scalars only (see ``_pair_forces``).
     """
-    if drop_end[e, end]:
-        return True
-    nb = nbr_node[e, end]
-    if nb < 0:
-        return False
-    p = elements[e, end]
-    ux = x[nb, 0] - x[p, 0]
-    uy = x[nb, 1] - x[p, 1]
-    uz = x[nb, 2] - x[p, 2]
-    dot = (qx - x[p, 0]) * ux + (qy - x[p, 1]) * uy + (qz - x[p, 2]) * uz
+    ux = fx - px
+    uy = fy - py
+    uz = fz - pz
+    dot = (qx - px) * ux + (qy - py) * uy + (qz - pz) * uz
     return dot > _SNAP * (ux * ux + uy * uy + uz * uz)
 
 
-@njit(cache=True)
-def _deeper_neighbour(x, e, s_e, elements, nbr_node, cx, cy, cz, q0, q1, d):
-    """Whether a neighbour of element ``e`` has a deeper interior contact with segment q0q1.
+@njit(cache=True, inline="always")
+def _deeper_past_node(px, py, pz, fx, fy, fz, cx, cy, cz, q0x, q0y, q0z, q1x, q1y, q1z, d, wins_tie):
+    """Whether the neighbour element (node p to far node f) has a deeper interior contact with
+    segment q0q1 than the distance ``d`` found on this element (partner point c).
 
-    At a concave kink of a polyline the distance to a partner has two interior
-    minima near the shared node p, one on each element; only the deeper one is
-    a contact (the smooth fibre has one). Checked for each end of ``e`` with a
-    neighbour, not clamped there, where the partner point c lies on the
-    neighbour's side of p (gate ``cos > -0.05``); ties go to the lower node index.
-    Keeping the deeper minimum makes the contact energy continuous when the
-    second minimum appears at p (it appears shallower) or the two swap.
-    Only minima whose feet both lie within ``_KINK_ZONE`` (parameter) of p are
-    merged: feet farther apart sample a line contact (a fibre wrapped round its
-    partner, feet at the element middles) and both count. The feet reach that
-    distance only for bending radii near twice the centreline distance.
+    At a concave kink of a polyline the distance to a partner has two interior minima near
+    the shared node p, one on each element; only the deeper one is a contact (the smooth
+    fibre has one). Checked where the partner point c lies on the neighbour's side of p
+    (gate ``cos > -0.05``); ties go to the neighbour if ``wins_tie`` (lower node index).
+    Keeping the deeper minimum makes the contact energy continuous when the second minimum
+    appears at p (it appears shallower) or the two swap. Only minima whose feet both lie
+    within ``_KINK_ZONE`` (parameter) of p are merged (the caller checks this element's
+    foot): feet farther apart sample a line contact (a fibre wrapped round its partner,
+    feet at the element middles) and both count. Scalars only (see ``_pair_forces``).
     """
-    for end in range(2):
-        nb = nbr_node[e, end]
-        if nb < 0:
-            continue
-        own = s_e if end == 0 else 1.0 - s_e  # parameter distance of this foot from p
-        if own == 0.0 or own > _KINK_ZONE:
-            continue
-        p = elements[e, end]
-        ux = x[nb, 0] - x[p, 0]
-        uy = x[nb, 1] - x[p, 1]
-        uz = x[nb, 2] - x[p, 2]
-        wx = cx - x[p, 0]
-        wy = cy - x[p, 1]
-        wz = cz - x[p, 2]
-        dot = wx * ux + wy * uy + wz * uz
-        if dot <= -0.05 * np.sqrt((ux * ux + uy * uy + uz * uz) * (wx * wx + wy * wy + wz * wz)):
-            continue
-        a, b = _closest_params_idx(x, p, nb, q0, q1)
-        if a <= _SNAP or a > _KINK_ZONE:
-            continue  # clamped at p (no separate minimum), or a line contact (both count)
-        dx = (x[p, 0] + a * ux) - (x[q0, 0] + b * (x[q1, 0] - x[q0, 0]))
-        dy = (x[p, 1] + a * uy) - (x[q0, 1] + b * (x[q1, 1] - x[q0, 1]))
-        dz = (x[p, 2] + a * uz) - (x[q0, 2] + b * (x[q1, 2] - x[q0, 2]))
-        dn = np.sqrt(dx * dx + dy * dy + dz * dz)
-        if dn < d or (dn == d and nb < elements[e, 1 - end]):
-            return True
-    return False
+    ux = fx - px
+    uy = fy - py
+    uz = fz - pz
+    wx = cx - px
+    wy = cy - py
+    wz = cz - pz
+    dot = wx * ux + wy * uy + wz * uz
+    if dot <= -0.05 * np.sqrt((ux * ux + uy * uy + uz * uz) * (wx * wx + wy * wy + wz * wz)):
+        return False
+    a, b = _closest_params(px, py, pz, fx, fy, fz, q0x, q0y, q0z, q1x, q1y, q1z)
+    if a <= _SNAP or a > _KINK_ZONE:
+        return False  # clamped at p (no separate minimum), or a line contact (both count)
+    dx = (px + a * ux) - (q0x + b * (q1x - q0x))
+    dy = (py + a * uy) - (q0y + b * (q1y - q0y))
+    dz = (pz + a * uz) - (q0z + b * (q1z - q0z))
+    dn = np.sqrt(dx * dx + dy * dy + dz * dz)
+    return dn < d or (dn == d and wins_tie)
 
 
 @njit(cache=True)
@@ -374,10 +369,24 @@ def _build_pairs(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, ex
                     q += 1
                     a = min(i, j)
                     b = max(i, j)
-                    if _excluded(a, b, elements, elem_fibre, elem_s_lo, elem_s_hi, radius, exclusion_factor):
-                        continue
-                    if _surface_distance(x, elements, radius, a, b) > skin:
-                        continue
+                    # (inline, no helpers taking arrays per candidate: see _pair_forces)
+                    a0 = elements[a, 0]
+                    a1 = elements[a, 1]
+                    b0 = elements[b, 0]
+                    b1 = elements[b, 1]
+                    if a0 == b0 or a0 == b1 or a1 == b0 or a1 == b1:
+                        continue  # sharing a node (as _excluded)
+                    if elem_fibre[a] == elem_fibre[b] and (
+                            max(elem_s_lo[a], elem_s_lo[b]) - min(elem_s_hi[a], elem_s_hi[b])
+                            < exclusion_factor * (radius[a] + radius[b])):
+                        continue  # close along one fibre (as _excluded)
+                    sa, tb = _closest_params(x[a0, 0], x[a0, 1], x[a0, 2], x[a1, 0], x[a1, 1], x[a1, 2],
+                                             x[b0, 0], x[b0, 1], x[b0, 2], x[b1, 0], x[b1, 1], x[b1, 2])
+                    ex = (x[a0, 0] + sa * (x[a1, 0] - x[a0, 0])) - (x[b0, 0] + tb * (x[b1, 0] - x[b0, 0]))
+                    ey = (x[a0, 1] + sa * (x[a1, 1] - x[a0, 1])) - (x[b0, 1] + tb * (x[b1, 1] - x[b0, 1]))
+                    ez = (x[a0, 2] + sa * (x[a1, 2] - x[a0, 2])) - (x[b0, 2] + tb * (x[b1, 2] - x[b0, 2]))
+                    if np.sqrt(ex * ex + ey * ey + ez * ez) - radius[a] - radius[b] > skin:
+                        continue  # surfaces farther apart than the skin (as _surface_distance)
                     if n_p == cap:
                         cap *= 2
                         grown = np.empty((cap, 2), np.int64)
@@ -455,39 +464,66 @@ def _transfer_history(old_pairs, new_pairs, n_el, old_ut, old_slip, old_off, new
 _LB_TOL = 1e-9  # a gap lower bound must exceed this fraction of r_i + r_j to skip a pair (round-off)
 
 
-@njit(cache=True)
-def _provably_apart(k, i, j, g_ref, disp_el, radius, off, off_weight, off_weight_prev, p_gap, geff, p_fn):
-    """Whether pair k is certainly apart now; if so fill its pass-1 outputs (see ``_pair_forces``).
+@njit(cache=True, inline="always")
+def _prev_power(k, elements, pairs, v, p_fd, p_ft, p_n, p_s, p_t):
+    """Power of pair k's damping and of its friction force of the last evaluation at velocities v.
 
-    The gap is ``>= g_ref[k] - disp_el[i] - disp_el[j]`` (each point of a segment moves by at
-    most the larger displacement of its nodes). A positive bound means no force and no
-    overclosure ramp work (its terms vanish for positive gaps), unless the previous gap
-    (``p_gap`` on entry) is negative or unknown: such pairs with an offset during the ramp
-    are not skipped.
+    ``(P_d, P_f)`` [W]: the forces ``p_fd[k] n`` and ``p_ft[k]`` on element i (minus on j) at the
+    stored closest points against the relative velocity of those points, equal to the sum over
+    the four nodes of the scattered force times the node velocity.
     """
-    lb = g_ref[k] - disp_el[i] - disp_el[j]
-    if lb <= _LB_TOL * (radius[i] + radius[j]):
-        return False
-    if off[k] != 0.0 and off_weight != off_weight_prev and not p_gap[k] >= 0.0:
-        return False  # the ramp work would need the previous gap (below 0 or unknown: NaN)
-    p_gap[k] = lb
-    geff[k] = lb
-    p_fn[k] = 0.0
-    return True
+    fd = p_fd[k]
+    ftx = p_ft[k, 0]
+    fty = p_ft[k, 1]
+    ftz = p_ft[k, 2]
+    if fd == 0.0 and ftx == 0.0 and fty == 0.0 and ftz == 0.0:
+        return 0.0, 0.0
+    a0 = elements[pairs[k, 0], 0]
+    a1 = elements[pairs[k, 0], 1]
+    b0 = elements[pairs[k, 1], 0]
+    b1 = elements[pairs[k, 1], 1]
+    s = p_s[k]
+    t = p_t[k]
+    vx = (1.0 - s) * v[a0, 0] + s * v[a1, 0] - (1.0 - t) * v[b0, 0] - t * v[b1, 0]
+    vy = (1.0 - s) * v[a0, 1] + s * v[a1, 1] - (1.0 - t) * v[b0, 1] - t * v[b1, 1]
+    vz = (1.0 - s) * v[a0, 2] + s * v[a1, 2] - (1.0 - t) * v[b0, 2] - t * v[b1, 2]
+    return (fd * (p_n[k, 0] * vx + p_n[k, 1] * vy + p_n[k, 2] * vz),
+            ftx * vx + fty * vy + ftz * vz)
+
+
+@njit(cache=True)
+def _pending_work(elements, pairs, v, p_fd, p_ft, p_n, p_s, p_t, dt):
+    """Second half of the last step's damping and friction work at velocities v (see ``_pair_forces``).
+
+    Returns ``(damping_J, friction_J)``; used before a pair-list rebuild drops the pair arrays.
+    """
+    e_d = 0.0
+    e_f = 0.0
+    for k in range(pairs.shape[0]):
+        pd, pf = _prev_power(k, elements, pairs, v, p_fd, p_ft, p_n, p_s, p_t)
+        e_d -= 0.5 * dt * pd
+        e_f -= 0.5 * dt * pf
+    return e_d, e_f
+
+
+
+
+
+
 
 
 @njit(cache=True)
 def _pair_forces(
-    x, v, elements, radius, node_mass, pairs, grp_a, grp_b, n_grp, use_groups, drop_end, nbr_node,
+    x, v, elements, radius, node_mass, pairs, grp_a, grp_b, sw_a, sw_b, n_grp, use_groups, drop_end, nbr_node,
     ut, slip, off, off_weight, off_weight_prev,
     kn, kt, zeta, mu_s, mu_k, dt,
-    p_fn, p_ft, p_n, p_s, p_t, p_gap, p_fd, g_ref=None, disp_el=None,
+    p_fn, p_ft, p_n, p_s, p_t, p_gap, p_fd, g_ref, disp_el, work,
 ):
     """Penalty normal force, contact damping and Coulomb friction for each candidate pair.
 
     Contact potential
     -----------------
-    ``sum over groups G of (1/2) (kn / 2) min_{k in G}(g_k, 0)^2``: a group is one element
+    ``sum over groups G of a_G (kn / 2) min_{k in G}(g_k, 0)^2``: a group is one element
     and one partner fibre chain, ``(e, C)``, and holds the candidate pairs of ``e`` with
     elements of ``C``; every pair belongs to two groups (one per side). Each group term is
     the minimum of continuous gaps, hence continuous while the closest point passes from
@@ -495,8 +531,12 @@ def _pair_forces(
     parallel chains): no contact switches on or off at a finite depth, so the force is
     conservative. Its gradient is the gradient of the minimising pair's gap at fixed
     closest-point parameters (envelope theorem), so each pair acts with the weight
-    ``w = 0.5 · (number of its groups it minimises)`` (0, 0.5 or 1). A contact at an
-    element node of one chain is counted by both elements there (up to ``1.5 kn``).
+    ``w = sum of a_G over the groups it minimises``. The side weight ``a_G`` (``sw_a``, ``sw_b``)
+    is constant per group: 1/2 from both sides between chains of similar element lengths,
+    1 from the finer and 0 from the coarser side otherwise (a coarse element touches many
+    elements of a fine chain at once: one minimum over them would hop between near-equal
+    line-contact points). A contact at an element node of one chain is counted by both
+    elements there (up to ``1.5 kn``).
 
     Parameters
     ----------
@@ -505,10 +545,11 @@ def _pair_forces(
     pairs : (P, 2) int64 candidate pairs.
     grp_a, grp_b : (P,) int64 — group of each pair seen from element i (partner chain of j)
         and from element j (partner chain of i), ids in ``0 .. n_grp - 1``.
+    sw_a, sw_b : (P,) float64 — side weights ``a_G`` of those two groups (``sw_a + sw_b = 1``).
     use_groups : bool — True: the group-minimum potential above; False: the node rules
         (weight 1 or 0): a contact clamped to a shared node is kept by one element only
-        (``drop_end``, ``nbr_node``: see :func:`_drop_clamped`) and of two minima at a concave
-        kink only the deeper (:func:`_deeper_neighbour`). The rules count a contact at a node
+        (``drop_end``, ``nbr_node``: see :func:`_closer_past_node`) and of two minima at a concave
+        kink only the deeper (:func:`_deeper_past_node`). The rules count a contact at a node
         exactly once, but switch contacts on and off at a finite depth where minima of
         kinked chains swap (energy appears without work).
     drop_end : (E, 2) bool; nbr_node : (E, 2) int64 — node-rule inputs (unused with groups).
@@ -521,39 +562,67 @@ def _pair_forces(
     p_fn (P,), p_ft (P, 3), p_n (P, 3), p_s, p_t, p_gap (P,) : outputs per pair —
         normal force [N] (0 if inactive), friction force on element i [N], unit
         normal from j to i, closest-point parameters, gap [m].
-    p_fd : (P,) output, the normal damping part of ``p_fn`` [N].
-    g_ref : (P,) optional, each pair's gap at the positions of the last pair-list build [m];
-        disp_el : (E,) each element's largest node displacement since then [m]. With both,
-        a pair with ``g_ref - disp_el[i] - disp_el[j] > 0`` is provably apart (the segment
+    p_fd : (P,) the normal damping part of ``p_fn`` [N]. On entry ``p_fd``, ``p_ft``, ``p_n``,
+        ``p_s``, ``p_t`` hold the previous step's values (zeros after a rebuild).
+    g_ref : (P,) each pair's gap at the positions of the last pair-list build [m] (``-inf``:
+        unknown); disp_el : (E,) each element's largest node displacement since then [m]. A pair
+        with ``g_ref - disp_el[i] - disp_el[j] > 0`` is provably apart (the segment
         distance moves at most by its nodes' displacements) and skipped: no closest points,
         ``p_gap`` holds that positive lower bound, ``p_s``, ``p_t``, ``p_n`` keep stale
         values (its forces are 0, as they would be). The results are unchanged.
+    work : (2, P) float64 scratch (no allocation per step).
 
     Returns
     -------
     (elastic_J, damping_dissipated_J, friction_dissipated_J, overclosure_work_J)
         stored elastic energy now and this step's increments. The damping and friction
-        work are only the first half, ``F_n · v_{n-1/2} dt / 2``: the caller adds
-        ``F_n · v_{n+1/2} dt / 2`` at the next step (the integrator's work of a force
-        is ``F_n · (x_{n+1} - x_{n-1}) / 2``). A stick spring released when its pair stops
-        minimising a group counts as dissipated.
+        work of a step's force ``F_n`` is booked half now, ``F_n · v_{n-1/2} dt / 2``, and half
+        at the next call, ``F_n · v_{n+1/2} dt / 2`` from the entry values above (the
+        integrator's work of a force is ``F_n · (x_{n+1} - x_{n-1}) / 2``); before a rebuild
+        the caller books that half with :func:`_pending_work`. A stick spring released when
+        its pair stops minimising a group counts as dissipated.
+
+    Each pair writes only its own entries and adds its energy terms to sums:
+    :func:`_pair_forces_par` runs passes 1 and 3 over threads with the same forces (the
+    energies are reductions there, equal up to round-off).
     """
     n_p = pairs.shape[0]
-    geff = np.empty(n_p)
-    w = np.zeros(n_p)
+    geff = work[0]
+    w = work[1]
+    e_d_prev = 0.0  # previous step's second halves of damping and friction work
+    e_f_prev = 0.0
     e_off = 0.0
-    # --- pass 1: closest points, gaps, normals
-    for k in prange(n_p):
+    # --- pass 1: the previous step's second half of work; closest points, gaps, normals
+    for k in prange(n_p):  # serial here, threads in _pair_forces_par
+        # (no helper calls taking arrays per pair: numba's reference counting of each array
+        # argument costs more than the arithmetic)
+        w[k] = 0.0
+        dd = 0.0
+        df = 0.0
+        if p_fd[k] != 0.0 or p_ft[k, 0] != 0.0 or p_ft[k, 1] != 0.0 or p_ft[k, 2] != 0.0:
+            pd, pf = _prev_power(k, elements, pairs, v, p_fd, p_ft, p_n, p_s, p_t)
+            dd = -0.5 * dt * pd
+            df = -0.5 * dt * pf
+        e_d_prev += dd
+        e_f_prev += df
         i = pairs[k, 0]
         j = pairs[k, 1]
-        if g_ref is not None and _provably_apart(k, i, j, g_ref, disp_el, radius, off, off_weight,
-                                                 off_weight_prev, p_gap, geff, p_fn):
+        # provably apart: the gap is >= g_ref - disp_el[i] - disp_el[j] (each point of a segment
+        # moves by at most its nodes' largest displacement); a positive bound means no force and
+        # no ramp work, unless the previous gap is negative or unknown (NaN) during a ramp-out
+        lb = g_ref[k] - disp_el[i] - disp_el[j]
+        if lb > _LB_TOL * (radius[i] + radius[j]) and not (
+                off[k] != 0.0 and off_weight != off_weight_prev and not p_gap[k] >= 0.0):
+            p_gap[k] = lb
+            geff[k] = lb
+            p_fn[k] = 0.0
             continue
         a0 = elements[i, 0]
         a1 = elements[i, 1]
         b0 = elements[j, 0]
         b1 = elements[j, 1]
-        s, t = _closest_params_idx(x, a0, a1, b0, b1)
+        s, t = _closest_params(x[a0, 0], x[a0, 1], x[a0, 2], x[a1, 0], x[a1, 1], x[a1, 2],
+                               x[b0, 0], x[b0, 1], x[b0, 2], x[b1, 0], x[b1, 1], x[b1, 2])
         if s < _SNAP:
             s = 0.0
         elif s > 1.0 - _SNAP:
@@ -620,14 +689,37 @@ def _pair_forces(
             cjx = cix - cx
             cjy = ciy - cy
             cjz = ciz - cz
+            # node rules (array reads here, scalar helpers: see the note at pass 1)
             dropped = False
-            if s == 0.0 or s == 1.0:
-                dropped = _drop_clamped(x, i, 0 if s == 0.0 else 1, elements, nbr_node, drop_end, cjx, cjy, cjz)
-            if not dropped and (t == 0.0 or t == 1.0):
-                dropped = _drop_clamped(x, j, 0 if t == 0.0 else 1, elements, nbr_node, drop_end, cix, ciy, ciz)
-            if not dropped and geff[k] < 0.0:
-                dropped = (_deeper_neighbour(x, i, s, elements, nbr_node, cjx, cjy, cjz, b0, b1, d)
-                           or _deeper_neighbour(x, j, t, elements, nbr_node, cix, ciy, ciz, a0, a1, d))
+            for side in range(2):  # a contact clamped to an element end (see _closer_past_node)
+                e = i if side == 0 else j
+                u = s if side == 0 else t
+                if dropped or (u != 0.0 and u != 1.0):
+                    continue
+                end = 0 if u == 0.0 else 1
+                nb = nbr_node[e, end]
+                if drop_end[e, end]:
+                    dropped = True
+                elif nb >= 0:
+                    p = elements[e, end]
+                    qx, qy, qz = (cjx, cjy, cjz) if side == 0 else (cix, ciy, ciz)
+                    dropped = _closer_past_node(x[p, 0], x[p, 1], x[p, 2], x[nb, 0], x[nb, 1], x[nb, 2],
+                                                qx, qy, qz)
+            for side in range(2 if not dropped and geff[k] < 0.0 else 0):  # two minima at a kink
+                e = i if side == 0 else j
+                u = s if side == 0 else t
+                q0 = b0 if side == 0 else a0
+                q1 = b1 if side == 0 else a1
+                qx, qy, qz = (cjx, cjy, cjz) if side == 0 else (cix, ciy, ciz)
+                for end in range(2):
+                    nb = nbr_node[e, end]
+                    own = u if end == 0 else 1.0 - u  # parameter distance of this foot from the node
+                    if dropped or nb < 0 or own == 0.0 or own > _KINK_ZONE:
+                        continue
+                    p = elements[e, end]
+                    dropped = _deeper_past_node(
+                        x[p, 0], x[p, 1], x[p, 2], x[nb, 0], x[nb, 1], x[nb, 2], qx, qy, qz,
+                        x[q0, 0], x[q0, 1], x[q0, 2], x[q1, 0], x[q1, 1], x[q1, 2], d, nb < elements[e, 1 - end])
             w[k] = 0.0 if dropped else 1.0
     # --- pass 2: the minimising pair of each group (ties: lowest pair index)
     gmin = np.full(n_grp, np.inf)
@@ -640,17 +732,19 @@ def _pair_forces(
                 garg[g] = k
     for k in range(n_p):
         if use_groups and garg[grp_a[k]] == k:
-            w[k] += 0.5
+            w[k] += sw_a[k]
         if use_groups and garg[grp_b[k]] == k:
-            w[k] += 0.5
+            w[k] += sw_b[k]
         e_off += w[k] * p_fn[k]  # ramp-out work of the group terms this pair carries
     # --- pass 3: forces of the pairs that minimise a group and penetrate
     e_el = 0.0
     e_damp = 0.0
     e_fric = 0.0
     for k in prange(n_p):
+        qe = 0.0
+        qd = 0.0
         if w[k] == 0.0 or geff[k] >= 0.0:
-            e_fric += 0.5 * kt * (ut[k, 0] ** 2 + ut[k, 1] ** 2 + ut[k, 2] ** 2)  # stick spring released
+            qf = 0.5 * kt * (ut[k, 0] ** 2 + ut[k, 1] ** 2 + ut[k, 2] ** 2)  # stick spring released
             p_fn[k] = 0.0
             p_fd[k] = 0.0
             p_ft[k, 0] = 0.0
@@ -660,72 +754,90 @@ def _pair_forces(
             ut[k, 1] = 0.0
             ut[k, 2] = 0.0
             slip[k] = False
-            continue
-        i = pairs[k, 0]
-        j = pairs[k, 1]
-        a0 = elements[i, 0]
-        a1 = elements[i, 1]
-        b0 = elements[j, 0]
-        b1 = elements[j, 1]
-        s = p_s[k]
-        t = p_t[k]
-        nx = p_n[k, 0]
-        ny = p_n[k, 1]
-        nz = p_n[k, 2]
-        kw = w[k] * kn
-        # relative velocity of the closest point of i with respect to that of j
-        vx = (v[a0, 0] + s * (v[a1, 0] - v[a0, 0])) - (v[b0, 0] + t * (v[b1, 0] - v[b0, 0]))
-        vy = (v[a0, 1] + s * (v[a1, 1] - v[a0, 1])) - (v[b0, 1] + t * (v[b1, 1] - v[b0, 1]))
-        vz = (v[a0, 2] + s * (v[a1, 2] - v[a0, 2])) - (v[b0, 2] + t * (v[b1, 2] - v[b0, 2]))
-        vn = vx * nx + vy * ny + vz * nz
-        mi = (1.0 - s) * node_mass[a0] + s * node_mass[a1]
-        mj = (1.0 - t) * node_mass[b0] + t * node_mass[b1]
-        meff = mi * mj / (mi + mj) if mi + mj > 0.0 else 0.0
-        f_el = -kw * geff[k]
-        f_d = -2.0 * zeta * np.sqrt(kw * meff) * vn
-        fn = f_el + f_d
-        if fn < 0.0:  # no adhesion: damping may not pull
-            f_d = -f_el
-            fn = 0.0
-        p_fn[k] = fn
-        p_fd[k] = f_d
-        e_el += 0.5 * kw * geff[k] * geff[k]
-        e_damp += -0.5 * f_d * vn * dt
-        # --- friction: elastic stick spring with Coulomb cap ---
-        vtx = vx - vn * nx
-        vty = vy - vn * ny
-        vtz = vz - vn * nz
-        ux = ut[k, 0]
-        uy = ut[k, 1]
-        uz = ut[k, 2]
-        ux, uy, uz, new2 = _tangent_spring(ux, uy, uz, nx, ny, nz)
-        e_t_old = 0.5 * kt * new2
-        ux += vtx * dt
-        uy += vty * dt
-        uz += vtz * dt
-        if mu_s > 0.0 or mu_k > 0.0:
-            ct = 2.0 * zeta * np.sqrt(kt * meff)
-            ftx, fty, ftz, ux, uy, uz, slip[k] = _coulomb(
-                ux, uy, uz, vtx, vty, vtz, kt, ct, (mu_k if slip[k] else mu_s) * fn)
-            e_t_new = 0.5 * kt * (ux * ux + uy * uy + uz * uz)
-            # work done against friction (first half, see Returns) minus the change of stored
-            # spring energy
-            e_fric += -0.5 * (ftx * vtx + fty * vty + ftz * vtz) * dt - (e_t_new - e_t_old)
-            e_el += e_t_new
         else:
-            ftx = 0.0
-            fty = 0.0
-            ftz = 0.0
-            ux = 0.0
-            uy = 0.0
-            uz = 0.0
-        ut[k, 0] = ux
-        ut[k, 1] = uy
-        ut[k, 2] = uz
-        p_ft[k, 0] = ftx
-        p_ft[k, 1] = fty
-        p_ft[k, 2] = ftz
+            i = pairs[k, 0]
+            j = pairs[k, 1]
+            a0 = elements[i, 0]
+            a1 = elements[i, 1]
+            b0 = elements[j, 0]
+            b1 = elements[j, 1]
+            s = p_s[k]
+            t = p_t[k]
+            nx = p_n[k, 0]
+            ny = p_n[k, 1]
+            nz = p_n[k, 2]
+            kw = w[k] * kn
+            # relative velocity of the closest point of i with respect to that of j
+            vx = (v[a0, 0] + s * (v[a1, 0] - v[a0, 0])) - (v[b0, 0] + t * (v[b1, 0] - v[b0, 0]))
+            vy = (v[a0, 1] + s * (v[a1, 1] - v[a0, 1])) - (v[b0, 1] + t * (v[b1, 1] - v[b0, 1]))
+            vz = (v[a0, 2] + s * (v[a1, 2] - v[a0, 2])) - (v[b0, 2] + t * (v[b1, 2] - v[b0, 2]))
+            vn = vx * nx + vy * ny + vz * nz
+            mi = (1.0 - s) * node_mass[a0] + s * node_mass[a1]
+            mj = (1.0 - t) * node_mass[b0] + t * node_mass[b1]
+            meff = mi * mj / (mi + mj) if mi + mj > 0.0 else 0.0
+            f_el = -kw * geff[k]
+            f_d = -2.0 * zeta * np.sqrt(kw * meff) * vn
+            fn = f_el + f_d
+            if fn < 0.0:  # no adhesion: damping may not pull
+                f_d = -f_el
+                fn = 0.0
+            p_fn[k] = fn
+            p_fd[k] = f_d
+            qe = 0.5 * kw * geff[k] * geff[k]
+            qd = -0.5 * f_d * vn * dt
+            qf = 0.0
+            # --- friction: elastic stick spring with Coulomb cap ---
+            vtx = vx - vn * nx
+            vty = vy - vn * ny
+            vtz = vz - vn * nz
+            ux = ut[k, 0]
+            uy = ut[k, 1]
+            uz = ut[k, 2]
+            ux, uy, uz, new2 = _tangent_spring(ux, uy, uz, nx, ny, nz)
+            e_t_old = 0.5 * kt * new2
+            ux += vtx * dt
+            uy += vty * dt
+            uz += vtz * dt
+            if mu_s > 0.0 or mu_k > 0.0:
+                ct = 2.0 * zeta * np.sqrt(kt * meff)
+                ftx, fty, ftz, ux, uy, uz, slip[k] = _coulomb(
+                    ux, uy, uz, vtx, vty, vtz, kt, ct, (mu_k if slip[k] else mu_s) * fn)
+                e_t_new = 0.5 * kt * (ux * ux + uy * uy + uz * uz)
+                # work done against friction (first half, see Returns) minus the change of stored
+                # spring energy
+                qf = -0.5 * (ftx * vtx + fty * vty + ftz * vtz) * dt - (e_t_new - e_t_old)
+                qe += e_t_new
+            else:
+                ftx = 0.0
+                fty = 0.0
+                ftz = 0.0
+                ux = 0.0
+                uy = 0.0
+                uz = 0.0
+            ut[k, 0] = ux
+            ut[k, 1] = uy
+            ut[k, 2] = uz
+            p_ft[k, 0] = ftx
+            p_ft[k, 1] = fty
+            p_ft[k, 2] = ftz
+        e_el += qe
+        e_damp += qd
+        e_fric += qf
+    e_damp += e_d_prev
+    e_fric += e_f_prev
     return e_el, e_damp, e_fric, e_off
+
+
+def _renamed_copy(fn, name):
+    """A copy of the plain Python function ``fn`` named ``name`` (its own numba cache entry)."""
+    g = types.FunctionType(fn.__code__, fn.__globals__, name, fn.__defaults__, fn.__closure__)
+    g.__qualname__ = name
+    g.__doc__ = fn.__doc__
+    return g
+
+
+#: :func:`_pair_forces` with passes 1 and 3 over numba threads (``prange``): the same results.
+_pair_forces_par = njit(cache=True, parallel=True)(_renamed_copy(_pair_forces.py_func, "_pair_forces_par"))
 
 
 @njit(cache=True)
@@ -772,31 +884,6 @@ def _scatter_forces(elements, pairs, p_fn, p_ft, p_n, p_s, p_t, f):
             f[elements[j, 0], d] -= (1.0 - t) * fd
             f[elements[j, 1], d] -= t * fd
     return n_act
-
-
-@njit(cache=True)
-def _scatter_damping_friction(elements, pairs, p_fd, p_ft, p_n, p_s, p_t, fd_out, ft_out):
-    """Nodal damping and friction forces [N] of the pairs (overwrites ``fd_out``, ``ft_out``)."""
-    fd_out[:] = 0.0
-    ft_out[:] = 0.0
-    for k in range(pairs.shape[0]):
-        if p_fd[k] == 0.0 and p_ft[k, 0] == 0.0 and p_ft[k, 1] == 0.0 and p_ft[k, 2] == 0.0:
-            continue
-        i = pairs[k, 0]
-        j = pairs[k, 1]
-        s = p_s[k]
-        t = p_t[k]
-        for d in range(3):
-            a = p_fd[k] * p_n[k, d]
-            b = p_ft[k, d]
-            fd_out[elements[i, 0], d] += (1.0 - s) * a
-            fd_out[elements[i, 1], d] += s * a
-            fd_out[elements[j, 0], d] -= (1.0 - t) * a
-            fd_out[elements[j, 1], d] -= t * a
-            ft_out[elements[i, 0], d] += (1.0 - s) * b
-            ft_out[elements[i, 1], d] += s * b
-            ft_out[elements[j, 0], d] -= (1.0 - t) * b
-            ft_out[elements[j, 1], d] -= t * b
 
 
 @njit(cache=True)

@@ -25,6 +25,9 @@ def test_verification_case_quick(name):
     if name.startswith("capstan"):
         # the load phase slides backwards: T_A / T_B = exp(mu theta) as well (looser: dynamic)
         assert all(r["backward_error"] < 0.05 for r in rows)
+    if name == "capstan-fibre":  # both pairings, energy balance closed
+        assert sorted({r["pairing"] for r in rows}) == ["groups", "nodes"]
+        assert all(r["energy_balance_error"] < 1e-6 for r in rows)
     if name == "stick-slip":
         r = rows[0]
         assert r["stick_displacement_m"] < r["stick_limit_m"]  # elastic stick below mu N
@@ -181,3 +184,49 @@ def test_history_row_matches_outputs():
     assert last["nodes_in_contact"] == int(o["nodes_in_contact"])
     assert last["friction_dissipated_J"] == pytest.approx(c.energies()["friction_dissipated_J"])
     assert [r["friction_dissipated_J"] for r in rows] == sorted(r["friction_dissipated_J"] for r in rows)
+
+
+def test_group_side_weights_fine_side_carries_a_coarse_partner():
+    from solver.contact import group_side_weights
+
+    length = np.array([1.0, 1.0, 1.5, 10.0, 10.0])
+    radius = np.full(5, 0.1)
+    w = group_side_weights(length, radius, np.array([0, 0, 1, 2, 2]), 3)
+    assert np.array_equal(w, [[0.5, 0.5, 1.0], [0.5, 0.5, 1.0], [0.0, 0.0, 0.5]])
+    assert np.array_equal(w + w.T, np.ones((3, 3)))
+    # a thick core with short elements is coarse too: its circumference counts (pi r)
+    w = group_side_weights(np.array([1.0, 1.0]), np.array([0.1, 5.0]), np.array([0, 1]), 2)
+    assert w[0, 1] == 1.0 and w[1, 0] == 0.0
+
+
+def test_capstan_fibre_groups_with_shared_weights_breaks_the_balance(monkeypatch):
+    # the diagnosis: with weight 1/2 from the core's side, the core element's one group minimum
+    # hops between the ~25 near-equal contacts of the wrapped fibre: the energy check stops the run
+    from solver import contact
+    from solver.verify.contact_cases import capstan_case
+
+    monkeypatch.setattr(contact, "group_side_weights", lambda length, r, chain, n: np.full((n, n), 0.5))
+    with pytest.raises(SolverInstability, match="energy balance"):
+        capstan_case(np.pi, 0.3, partner="fibre", pairing="groups")
+    monkeypatch.undo()
+    assert capstan_case(np.pi, 0.3, partner="fibre", pairing="groups")["energy_balance_error"] < 1e-6
+
+
+def test_parallel_pair_kernel_gives_the_serial_results():
+    # passes 1 and 3 over threads: the same forces (bit-identical), energies are reductions
+    runs = []
+    for par in (False, True):
+        x0, el, fib = twisted_bundle(7, 12, radius_m=R, compaction=0.98)
+        s = BeamSystem.from_arrays(x0, el, R, Material.pet(), element_fibre=fib)
+        c = BeamContact(friction=0.3, pairing="groups", overclosure="keep", parallel=par)
+        top = np.arange(7) * 13 + 12
+        sim = Simulation(s, [FixedNodes(np.arange(7) * 13), ReferencePoint(top, displacement=SmoothRamp(
+            (2e-6, 1e-6, 0), 2e-6))], [c], mass_scaling=100.0)
+        sim.run(2e-6, n_records=2)
+        runs.append((sim.x.copy(), sim.energies(), c.n_active))
+    (x0_, e0, a0), (x1, e1, a1) = runs
+    assert a0 > 10 and a0 == a1
+    assert np.array_equal(x0_, x1)
+    assert e0.keys() == e1.keys()
+    for key in e0:
+        assert e1[key] == pytest.approx(e0[key], rel=1e-12, abs=1e-12 * abs(e0["external_work_J"])), key
