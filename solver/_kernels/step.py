@@ -24,7 +24,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .beam import FASTMATH, _beam_forces, _beam_forces_par, _gather, _gather_par
+from .beam import FASTMATH, _beam_forces_add, _beam_forces_par, _gather_par
 
 FIX_T = 1
 FIX_R = 2
@@ -58,7 +58,7 @@ def _amplitude(kind, T, tr, t):
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _qexp_mul(wx, wy, wz, h, q, i):
-    """q[i] <- exp(h * w) * q[i] (unit quaternion), normalised."""
+    """q[i] <- exp(h * w) * q[i] (unit quaternion), renormalised."""
     ang = math.sqrt(wx * wx + wy * wy + wz * wz) * h
     ha = 0.5 * ang
     if ha < 0.02:
@@ -76,7 +76,9 @@ def _qexp_mul(wx, wy, wz, h, q, i):
     nx = c * qx + qw * dx + (dy * qz - dz * qy)
     ny = c * qy + qw * dy + (dz * qx - dx * qz)
     nz = c * qz + qw * dz + (dx * qy - dy * qx)
-    n = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+    # renormalise with one Newton step of 1/sqrt at |q|^2 = 1 (both factors are unit to
+    # round-off, so the residual is O(eps^2); no sqrt or division)
+    n = 1.5 - 0.5 * (nw * nw + nx * nx + ny * ny + nz * nz)
     q[i, 0] = nw * n
     q[i, 1] = nx * n
     q[i, 2] = ny * n
@@ -101,9 +103,8 @@ def _add_loads(t, f, m, ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, am
 @njit(cache=True)
 def _compute_forces_ser(t, x, q, el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue, ptr, idx, f, m,
                     ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, amp_val):
-    """Internal (elastic) forces plus nodal loads at time t into f, m (overwritten)."""
-    _beam_forces(x, q, el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue)
-    _gather(ptr, idx, fe, me, f, m)
+    """Internal (elastic) forces plus nodal loads at time t into f, m (overwritten); fe, me unused."""
+    _beam_forces_add(x, q, el, L0, lam0, cg, ck, nloc, mloc, ue, f, m)
     _add_loads(t, f, m, ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, amp_val)
 
 @njit(cache=True)
@@ -153,6 +154,7 @@ def _advance_range(i0, i1, dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, 
     dd = 0.0
     dtail = 0.0
     filt = alpha != 0.0  # alpha = 0: vref stays as it is (no store)
+    dh = damp * dtv
     for i in range(i0, i1):
         fl = fix[i]
         if fl & 4:
@@ -164,34 +166,46 @@ def _advance_range(i0, i1, dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, 
                 v[i, d] = 0.0
         else:
             im = dtv / mi
+            k = 0.0
+            s1 = 0.0
+            s2 = 0.0
             for d in range(3):
                 vo = v[i, d]
                 vr = vref[i, d]
-                vn = (c1 * vo + im * f[i, d] + damp * dtv * vr) * c2
+                vn = (c1 * vo + im * f[i, d] + dh * vr) * c2
                 vb = 0.5 * (vo + vn)
-                ke += 0.5 * mi * vo * vn
-                dd += dtv * damp * mi * (vb - vr) * vb
-                dtail += 0.5 * dtv * damp * mi * (vb - vr) * vn
+                k += vo * vn
+                s1 += (vb - vr) * vb
+                s2 += (vb - vr) * vn
                 if filt:
                     vref[i, d] = vr + alpha * (vn - vr)
                 v[i, d] = vn
                 x[i, d] += dtx * vn
+            ke += 0.5 * mi * k
+            dd += dh * mi * s1
+            dtail += 0.5 * dh * mi * s2
         if fl & 2:
             for d in range(3):
                 w[i, d] = 0.0
         else:
             ij = dtv / ji
+            k = 0.0
+            s1 = 0.0
+            s2 = 0.0
             for d in range(3):
                 wo = w[i, d]
                 wr = wref[i, d]
-                wn = (c1 * wo + ij * m[i, d] + damp * dtv * wr) * c2
+                wn = (c1 * wo + ij * m[i, d] + dh * wr) * c2
                 wb = 0.5 * (wo + wn)
-                ke += 0.5 * ji * wo * wn
-                dd += dtv * damp * ji * (wb - wr) * wb
-                dtail += 0.5 * dtv * damp * ji * (wb - wr) * wn
+                k += wo * wn
+                s1 += (wb - wr) * wb
+                s2 += (wb - wr) * wn
                 if filt:
                     wref[i, d] = wr + alpha * (wn - wr)
                 w[i, d] = wn
+            ke += 0.5 * ji * k
+            dd += dh * ji * s1
+            dtail += 0.5 * dh * ji * s2
             _qexp_mul(w[i, 0], w[i, 1], w[i, 2], dtx, q, i)
     return ke, dd, dtail
 
