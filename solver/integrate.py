@@ -16,7 +16,7 @@ from ct2fibre._shared.errors import InputError
 
 from . import bc as _bc
 from ._kernels import step as _k
-from ._kernels.beam import _beam_forces, _element_stress, _gather, _stable_dt
+from ._kernels.beam import BLOCK, _beam_forces, _element_stress, _gather, _stable_dt, element_constants
 from .elements import (element_stable_dt, lumped_inertia, node_element_csr, reference_frames,
                        section_stiffness)
 from .system import BeamSystem
@@ -196,6 +196,9 @@ class Simulation:
         self._L0 = np.ascontiguousarray(s.rest_length_m)
         self._lam0 = reference_frames(s.x0, s.elements)
         self._cg, self._ck = section_stiffness(s)
+        self._C = element_constants(self._lam0, self._cg, self._ck, self._L0)  # blocked SoA for the kernels
+        self._G = np.zeros(11 * BLOCK)  # scratch of the serial element kernel
+        self._O = np.zeros(16 * BLOCK)
         self._ptr, self._idx = node_element_csr(s.n_nodes, s.elements)
         N = s.n_nodes
         self._x = s.x0.copy()
@@ -384,8 +387,8 @@ class Simulation:
             sum(p.energies().values()) for p in self.providers)
 
     def _kernel_args_forces(self):
-        return (self._x, self._q, self._el, self._L0, self._lam0, self._cg, self._ck, self._fe, self._me,
-                self._nloc, self._mloc, self._ue, self._ptr, self._idx, self._f, self._m,
+        return (self._x, self._q, self._el, self._C, self._fe, self._me,
+                self._nloc, self._mloc, self._ue, self._ptr, self._idx, self._f, self._m, self._G, self._O,
                 self._ld_node, self._ld_F, self._ld_M, self._ld_amp, self._amp_kind, self._amp_T, self._amp_tr,
                 self._amp_val)
 
@@ -460,8 +463,8 @@ class Simulation:
         ndone = run(
             n, self.t, self.dt, self._dtv_next, self._damping(), self._damp_alpha(), self._vref, self._wref, self._x, self._v, self._q, self._w,
             self.mass_kg, self.rotary_inertia_kgm2, self._fix, self._vprev, self._wprev, self._f, self._m,
-            self._el, self._L0, self._lam0, self._cg, self._ck, self._fe, self._me, self._nloc, self._mloc,
-            self._ue, self._ptr, self._idx, self._ld_node, self._ld_F, self._ld_M, self._ld_amp, self._amp_kind,
+            self._el, self._C, self._fe, self._me, self._nloc, self._mloc,
+            self._ue, self._ptr, self._idx, self._G, self._O, self._ld_node, self._ld_F, self._ld_M, self._ld_amp, self._amp_kind,
             self._amp_T, self._amp_tr, self._amp_val, self._rp_ptr, self._rp_nodes, self._rp_r0, self._rp_c0,
             self._rp_vec, self._rp_amp, self._rp_free, self._rp_c, self._rp_V, self._rp_q, self._rp_W,
             self._rp_react, self._rp_pyoff, self._acc, t_stop)
@@ -847,8 +850,8 @@ class Simulation:
         m = np.zeros_like(self._m)
         fe = np.zeros_like(self._fe)
         me = np.zeros_like(self._me)
-        _beam_forces(self._x, self._q, self._el, self._L0, self._lam0, self._cg, self._ck, fe, me,
-                     self._nloc.copy(), self._mloc.copy(), self._ue.copy())
+        _beam_forces(self._x, self._q, self._el, self._C, fe, me, self._nloc.copy(), self._mloc.copy(),
+                     self._ue.copy())
         _gather(self._ptr, self._idx, fe, me, f, m)
         return f, m
 

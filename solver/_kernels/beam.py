@@ -60,8 +60,46 @@ def _jlinv_beta(th, ch, sh):
     return (1.0 / th - 0.5 * ch / sh) / th
 
 
+#: rows of the element constant table of :func:`element_constants`
+EC_ROWS = 17
+#: elements per block of the serial kernel (its scratch arrays stay in the L1 cache)
+BLOCK = 128
+
+
+@njit(cache=True)
+def element_constants(lam0, cg, ck, L0):
+    """Element constants, flat, in blocks of ``BLOCK`` elements: block k holds 17 rows of BLOCK
+    values (lam0 row-major (9), Cg (3), Ck (3), L0, 1/L0), so that row i of element e is at
+    ``(e // BLOCK) * 17 * BLOCK + i * BLOCK + e % BLOCK`` (padding of the last block: 1.0)."""
+    E = L0.shape[0]
+    nb = (E + BLOCK - 1) // BLOCK
+    C = np.ones(nb * EC_ROWS * BLOCK)
+    for e in range(E):
+        c = (e // BLOCK) * EC_ROWS * BLOCK + e % BLOCK
+        for i in range(3):
+            for j in range(3):
+                C[c + (3 * i + j) * BLOCK] = lam0[e, i, j]
+            C[c + (9 + i) * BLOCK] = cg[e, i]
+            C[c + (12 + i) * BLOCK] = ck[e, i]
+        C[c + 15 * BLOCK] = L0[e]
+        C[c + 16 * BLOCK] = 1.0 / L0[e]
+    return C
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
+def _element_at(e, a, b, x, q, C):
+    """:func:`_beam_element` of element e (nodes a, b) read from the state and C."""
+    c = (e // BLOCK) * EC_ROWS * BLOCK + e % BLOCK
+    B = BLOCK
+    return _beam_element(q[a, 0], q[a, 1], q[a, 2], q[a, 3], q[b, 0], q[b, 1], q[b, 2], q[b, 3],
+                         x[b, 0] - x[a, 0], x[b, 1] - x[a, 1], x[b, 2] - x[a, 2],
+                         C[c], C[c + B], C[c + 2 * B], C[c + 3 * B], C[c + 4 * B], C[c + 5 * B], C[c + 6 * B],
+                         C[c + 7 * B], C[c + 8 * B], C[c + 9 * B], C[c + 10 * B], C[c + 11 * B], C[c + 12 * B],
+                         C[c + 13 * B], C[c + 14 * B], C[c + 15 * B], C[c + 16 * B])
+
+
 @njit(cache=True, parallel=True)
-def _beam_forces_par(x, q, el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue):
+def _beam_forces_par(x, q, el, C, fe, me, nloc, mloc, ue):
     """Parallel version of :func:`_beam_forces` (chunks of elements over threads)."""
     ne = el.shape[0]
     nch = 64
@@ -70,13 +108,95 @@ def _beam_forces_par(x, q, el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue):
         e0 = c * size
         e1 = min(ne, e0 + size)
         if e0 < e1:
-            _beam_forces_range(e0, e1, x, q, el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue)
+            _beam_forces_range(e0, e1, x, q, el, C, fe, me, nloc, mloc, ue)
 
 
 @njit(cache=True)
-def _beam_forces(x, q, el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue):
+def _beam_forces(x, q, el, C, fe, me, nloc, mloc, ue):
     """Element end forces/moments (E, 2, 3), local resultants (E, 3) and energies (E,) (serial)."""
-    _beam_forces_range(0, el.shape[0], x, q, el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue)
+    _beam_forces_range(0, el.shape[0], x, q, el, C, fe, me, nloc, mloc, ue)
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _beam_forces_range(e0, e1, x, q, el, C, fe, me, nloc, mloc, ue):
+    """Element end forces/moments of elements e0..e1-1 into fe, me (E, 2, 3)."""
+    for e in range(e0, e1):
+        r = _element_at(e, el[e, 0], el[e, 1], x, q, C)
+        for d in range(3):
+            fe[e, 0, d] = r[d]
+            fe[e, 1, d] = -r[d]
+            me[e, 0, d] = r[3 + d]
+            me[e, 1, d] = r[6 + d]
+            nloc[e, d] = r[9 + d]
+            mloc[e, d] = r[12 + d]
+        ue[e] = r[15]
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _beam_block(n, c0, G, C, O):
+    """Elements of one block from the gathered node data G (11 rows of BLOCK) and the element
+    constants C[c0:] (17 rows of BLOCK) into O (16 rows of BLOCK), all flat.
+
+    Three flat arrays, rows a compile-time BLOCK apart: this loop vectorises (SIMD over the
+    elements of the block).
+    """
+    B = BLOCK
+    for j in range(n):
+        r = _beam_element(G[0 * B + j], G[1 * B + j], G[2 * B + j], G[3 * B + j], G[4 * B + j], G[5 * B + j], G[6 * B + j], G[7 * B + j], G[8 * B + j], G[9 * B + j], G[10 * B + j],
+                          C[c0 + 0 * B + j], C[c0 + 1 * B + j], C[c0 + 2 * B + j], C[c0 + 3 * B + j], C[c0 + 4 * B + j], C[c0 + 5 * B + j], C[c0 + 6 * B + j], C[c0 + 7 * B + j], C[c0 + 8 * B + j], C[c0 + 9 * B + j], C[c0 + 10 * B + j], C[c0 + 11 * B + j], C[c0 + 12 * B + j], C[c0 + 13 * B + j], C[c0 + 14 * B + j], C[c0 + 15 * B + j], C[c0 + 16 * B + j])
+        O[0 * B + j] = r[0]
+        O[1 * B + j] = r[1]
+        O[2 * B + j] = r[2]
+        O[3 * B + j] = r[3]
+        O[4 * B + j] = r[4]
+        O[5 * B + j] = r[5]
+        O[6 * B + j] = r[6]
+        O[7 * B + j] = r[7]
+        O[8 * B + j] = r[8]
+        O[9 * B + j] = r[9]
+        O[10 * B + j] = r[10]
+        O[11 * B + j] = r[11]
+        O[12 * B + j] = r[12]
+        O[13 * B + j] = r[13]
+        O[14 * B + j] = r[14]
+        O[15 * B + j] = r[15]
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _beam_forces_add(x, q, el, C, nloc, mloc, ue, f, m, G, O):
+    """Serial: nodal forces and moments of all elements into f, m (N, 3) (overwritten).
+
+    Blocks of ``BLOCK`` elements: gather the end rotations and chords into G (11 * BLOCK),
+    compute them with the vectorised :func:`_beam_block` into O (16 * BLOCK), then add the
+    end forces and moments to the nodes (no per-element end arrays, no node gather pass).
+    """
+    f[:] = 0.0
+    m[:] = 0.0
+    E = el.shape[0]
+    B = BLOCK
+    for e0 in range(0, E, B):
+        n = min(B, E - e0)
+        for j in range(n):
+            a = el[e0 + j, 0]
+            b = el[e0 + j, 1]
+            for d in range(4):
+                G[d * B + j] = q[a, d]
+                G[(4 + d) * B + j] = q[b, d]
+            for d in range(3):
+                G[(8 + d) * B + j] = x[b, d] - x[a, d]
+        _beam_block(n, (e0 // B) * EC_ROWS * B, G, C, O)
+        for j in range(n):
+            e = e0 + j
+            a = el[e, 0]
+            b = el[e, 1]
+            for d in range(3):
+                f[a, d] += O[d * B + j]
+                f[b, d] -= O[d * B + j]
+                m[a, d] += O[(3 + d) * B + j]
+                m[b, d] += O[(6 + d) * B + j]
+                nloc[e, d] = O[(9 + d) * B + j]
+                mloc[e, d] = O[(12 + d) * B + j]
+            ue[e] = O[15 * B + j]
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
@@ -89,81 +209,45 @@ def _rotmat9(w, x, y, z):
 
 @njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
 def _half_angle_factor(s, rw):
-    """th = 2 atan2(s, rw) and fac = th / s for rw >= 0 (fac = 2 / rw at s = 0).
+    """fac = th / s with th = 2 atan2(s, rw) for s >= 0, rw >= 0 (fac = 2 / rw at s = 0).
 
-    Small angles (s < 0.01 rw) use the series of atan(z) / z to z^8 (truncation below
-    1e-17 relative, i.e. round-off), which avoids the atan2 call on nearly every element.
+    Branch-free, so that the element loop vectorises: three half-angle steps
+    tan(a/2) = t / (1 + sqrt(1 + t^2)) take tan(th/4) = s / (1 + rw) down to
+    t3 = tan(th/16) <= tan(pi/16), then atan(t3) / t3 by its series to t3^22 (truncation
+    below 1e-17; measured relative error <= 7e-16 over 0..pi). No singularity at s = 0:
+    th / s = 16 (atan(t3) / t3) / ((1 + rw)(1 + r1)(1 + r2)).
     """
-    if s < 0.01 * rw:
-        ir = 1.0 / rw
-        z = s * ir
-        z2 = z * z
-        fac = 2.0 * ir * (1.0 - z2 * (1.0 / 3.0 - z2 * (0.2 - z2 * (1.0 / 7.0 - z2 * (1.0 / 9.0)))))
-        return fac * s, fac
-    th = 2.0 * math.atan2(s, rw)
-    return th, th / s
-
-
-@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
-def _beam_forces_range(e0, e1, x, q, el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue):
-    """Element end forces/moments of elements e0..e1-1 into fe, me (E, 2, 3)."""
-    for e in range(e0, e1):
-        Nx, Ny, Nz, max_, may, maz, mbx, mby, mbz = _beam_element(e, el[e, 0], el[e, 1], x, q, L0, lam0, cg, ck,
-                                                                  nloc, mloc, ue)
-        fe[e, 0, 0] = Nx
-        fe[e, 0, 1] = Ny
-        fe[e, 0, 2] = Nz
-        fe[e, 1, 0] = -Nx
-        fe[e, 1, 1] = -Ny
-        fe[e, 1, 2] = -Nz
-        me[e, 0, 0] = max_
-        me[e, 0, 1] = may
-        me[e, 0, 2] = maz
-        me[e, 1, 0] = mbx
-        me[e, 1, 1] = mby
-        me[e, 1, 2] = mbz
-
-
-@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
-def _beam_forces_add(x, q, el, L0, lam0, cg, ck, nloc, mloc, ue, f, m):
-    """Serial: nodal forces and moments of all elements into f, m (N, 3) (overwritten), without
-    the per-element end arrays and the node gather of :func:`_beam_forces` + :func:`_gather`."""
-    f[:] = 0.0
-    m[:] = 0.0
-    for e in range(el.shape[0]):
-        a = el[e, 0]
-        b = el[e, 1]
-        Nx, Ny, Nz, max_, may, maz, mbx, mby, mbz = _beam_element(e, a, b, x, q, L0, lam0, cg, ck, nloc, mloc, ue)
-        f[a, 0] += Nx
-        f[a, 1] += Ny
-        f[a, 2] += Nz
-        f[b, 0] -= Nx
-        f[b, 1] -= Ny
-        f[b, 2] -= Nz
-        m[a, 0] += max_
-        m[a, 1] += may
-        m[a, 2] += maz
-        m[b, 0] += mbx
-        m[b, 1] += mby
-        m[b, 2] += mbz
+    t1 = s / (1.0 + rw)
+    r1 = math.sqrt(1.0 + t1 * t1)
+    t2 = t1 / (1.0 + r1)
+    r2 = math.sqrt(1.0 + t2 * t2)
+    t3 = t2 / (1.0 + r2)
+    z = t3 * t3
+    p = 1.0 - z * (1.0 / 3.0 - z * (0.2 - z * (1.0 / 7.0 - z * (1.0 / 9.0 - z * (1.0 / 11.0 - z * (
+        1.0 / 13.0 - z * (1.0 / 15.0 - z * (1.0 / 17.0 - z * (1.0 / 19.0 - z * (1.0 / 21.0 - z * (1.0 / 23.0)))))))))))
+    return 16.0 * p / ((1.0 + rw) * (1.0 + r1) * (1.0 + r2))
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
-def _beam_element(e, a, b, x, q, L0, lam0, cg, ck, nloc, mloc, ue):
-    """One element (nodes a, b): writes nloc[e], mloc[e], ue[e]; returns the force on node a
-    (node b gets its negative), the moment on a and the moment on b (9 scalars; all
-    intermediate matrices in scalars)."""
-    aw, ax, ay, az = q[a, 0], q[a, 1], q[a, 2], q[a, 3]
-    bw, bx, by, bz = q[b, 0], q[b, 1], q[b, 2], q[b, 3]
+def _beam_element(aw, ax, ay, az, bw, bx, by, bz, dx, dy, dz, l00, l01, l02, l10, l11, l12, l20, l21, l22,
+                  cg0, cg1, cg2, ck0, ck1, ck2, Le, il):
+    """One element from scalars: end rotations qa, qb, chord d = x_b - x_a, reference frame
+    lam0 (row-major), stiffnesses Cg, Ck, L0 and 1 / L0.
+
+    Returns 16 scalars: the force on node a (node b gets its negative), the moment on a, the
+    moment on b, the local resultants n and m, and the element energy. Branch-free (the small
+    angle series are selects), so a loop over elements vectorises.
+    """
     # relative rotation qr = conj(qa) * qb (in a's material coordinates)
     rw = aw * bw + ax * bx + ay * by + az * bz
     rx = aw * bx - bw * ax - (ay * bz - az * by)
     ry = aw * by - bw * ay - (az * bx - ax * bz)
     rz = aw * bz - bw * az - (ax * by - ay * bx)
-    if rw < 0.0:
-        rw, rx, ry, rz = -rw, -rx, -ry, -rz
+    sg = 1.0 if rw >= 0.0 else -1.0  # the shorter of q and -q
+    rw, rx, ry, rz = sg * rw, sg * rx, sg * ry, sg * rz
     s = math.sqrt(rx * rx + ry * ry + rz * rz)
-    th, fac = _half_angle_factor(s, rw)
+    fac = _half_angle_factor(s, rw)
+    th = fac * s
     px, py, pz = fac * rx, fac * ry, fac * rz  # phi
     # half rotation sqrt(qr) = normalize(1 + qr), midpoint qm = qa * qh
     hw = 1.0 + rw
@@ -175,9 +259,6 @@ def _beam_element(e, a, b, x, q, L0, lam0, cg, ck, nloc, mloc, ue):
     my = aw * hy + hw * ay + (az * hx - ax * hz)
     mz = aw * hz + hw * az + (ax * hy - ay * hx)
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotmat9(mw, mx, my, mz)
-    l00, l01, l02 = lam0[e, 0, 0], lam0[e, 0, 1], lam0[e, 0, 2]
-    l10, l11, l12 = lam0[e, 1, 0], lam0[e, 1, 1], lam0[e, 1, 2]
-    l20, l21, l22 = lam0[e, 2, 0], lam0[e, 2, 1], lam0[e, 2, 2]
     # Lam = R lam0
     L00 = r00 * l00 + r01 * l10 + r02 * l20
     L01 = r00 * l01 + r01 * l11 + r02 * l21
@@ -188,30 +269,19 @@ def _beam_element(e, a, b, x, q, L0, lam0, cg, ck, nloc, mloc, ue):
     L20 = r20 * l00 + r21 * l10 + r22 * l20
     L21 = r20 * l01 + r21 * l11 + r22 * l21
     L22 = r20 * l02 + r21 * l12 + r22 * l22
-    dx = x[b, 0] - x[a, 0]
-    dy = x[b, 1] - x[a, 1]
-    dz = x[b, 2] - x[a, 2]
-    Le = L0[e]
-    il = 1.0 / Le
     g0 = (L00 * dx + L10 * dy + L20 * dz) * il
     g1 = (L01 * dx + L11 * dy + L21 * dz) * il
     g2 = (L02 * dx + L12 * dy + L22 * dz) * il - 1.0
     k0 = (l00 * px + l10 * py + l20 * pz) * il
     k1 = (l01 * px + l11 * py + l21 * pz) * il
     k2 = (l02 * px + l12 * py + l22 * pz) * il
-    n0 = cg[e, 0] * g0
-    n1 = cg[e, 1] * g1
-    n2 = cg[e, 2] * g2
-    m0 = ck[e, 0] * k0
-    m1 = ck[e, 1] * k1
-    m2 = ck[e, 2] * k2
-    nloc[e, 0] = n0
-    nloc[e, 1] = n1
-    nloc[e, 2] = n2
-    mloc[e, 0] = m0
-    mloc[e, 1] = m1
-    mloc[e, 2] = m2
-    ue[e] = 0.5 * Le * (n0 * g0 + n1 * g1 + n2 * g2 + m0 * k0 + m1 * k1 + m2 * k2)
+    n0 = cg0 * g0
+    n1 = cg1 * g1
+    n2 = cg2 * g2
+    m0 = ck0 * k0
+    m1 = ck1 * k1
+    m2 = ck2 * k2
+    u = 0.5 * Le * (n0 * g0 + n1 * g1 + n2 * g2 + m0 * k0 + m1 * k1 + m2 * k2)
     # spatial force N = Lam n
     Nx = L00 * n0 + L01 * n1 + L02 * n2
     Ny = L10 * n0 + L11 * n1 + L12 * n2
@@ -267,8 +337,8 @@ def _beam_element(e, a, b, x, q, L0, lam0, cg, ck, nloc, mloc, ue):
     sx = a00 * vx + a01 * vy + a02 * vz
     sy = a10 * vx + a11 * vy + a12 * vz
     sz = a20 * vx + a21 * vy + a22 * vz
-    return (Nx, Ny, Nz, atx - gx + sx, aty - gy + sy, atz - gz + sz,
-            -atx - sx, -aty - sy, -atz - sz)
+    return (Nx, Ny, Nz, atx - gx + sx, aty - gy + sy, atz - gz + sz, -atx - sx, -aty - sy, -atz - sz,
+            n0, n1, n2, m0, m1, m2, u)
 
 
 @njit(cache=True, parallel=True)

@@ -101,17 +101,18 @@ def _add_loads(t, f, m, ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, am
 
 
 @njit(cache=True)
-def _compute_forces_ser(t, x, q, el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue, ptr, idx, f, m,
+def _compute_forces_ser(t, x, q, el, C, fe, me, nloc, mloc, ue, ptr, idx, f, m, G, O,
                     ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, amp_val):
-    """Internal (elastic) forces plus nodal loads at time t into f, m (overwritten); fe, me unused."""
-    _beam_forces_add(x, q, el, L0, lam0, cg, ck, nloc, mloc, ue, f, m)
+    """Internal (elastic) forces plus nodal loads at time t into f, m (overwritten); fe, me unused,
+    G, O: scratch (11 * BLOCK), (16 * BLOCK)."""
+    _beam_forces_add(x, q, el, C, nloc, mloc, ue, f, m, G, O)
     _add_loads(t, f, m, ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, amp_val)
 
 @njit(cache=True)
-def _compute_forces_par(t, x, q, el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue, ptr, idx, f, m,
+def _compute_forces_par(t, x, q, el, C, fe, me, nloc, mloc, ue, ptr, idx, f, m, G, O,
                     ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, amp_val):
-    """Parallel: internal (elastic) forces plus nodal loads at time t into f, m (overwritten)."""
-    _beam_forces_par(x, q, el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue)
+    """Parallel: internal (elastic) forces plus nodal loads at time t into f, m (overwritten); G, O unused."""
+    _beam_forces_par(x, q, el, C, fe, me, nloc, mloc, ue)
     _gather_par(ptr, idx, fe, me, f, m)
     _add_loads(t, f, m, ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, amp_val)
 
@@ -351,7 +352,7 @@ def _load_work(t, dtv, v, w, vprev, wprev, ld_node, ld_F, ld_M, ld_amp, amp_kind
 
 @njit(cache=True)
 def _run_steps_ser(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, mass, jrot, fix, vprev, wprev, f, m,
-               el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue, ptr, idx,
+               el, C, fe, me, nloc, mloc, ue, ptr, idx, G, O,
                ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, amp_val,
                rp_ptr, rp_nodes, rp_r0, rp_c0, rp_vec, rp_amp, rp_free, rp_c, rp_V, rp_q, rp_W, rp_react,
                rp_pyoff, acc, t_stop):
@@ -365,7 +366,7 @@ def _run_steps_ser(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, mas
     for s in range(nsteps):
         if t >= t_stop:
             break
-        _compute_forces_ser(t, x, q, el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue, ptr, idx, f, m,
+        _compute_forces_ser(t, x, q, el, C, fe, me, nloc, mloc, ue, ptr, idx, f, m, G, O,
                         ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, amp_val)
         acc[1] = 0.0
         _save_load_velocities(ld_node, v, w, vprev, wprev)
@@ -384,7 +385,7 @@ def _run_steps_ser(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, mas
 
 @njit(cache=True)
 def _run_steps_par(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, mass, jrot, fix, vprev, wprev, f, m,
-               el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue, ptr, idx,
+               el, C, fe, me, nloc, mloc, ue, ptr, idx, G, O,
                ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, amp_val,
                rp_ptr, rp_nodes, rp_r0, rp_c0, rp_vec, rp_amp, rp_free, rp_c, rp_V, rp_q, rp_W, rp_react,
                rp_pyoff, acc, t_stop):
@@ -398,7 +399,7 @@ def _run_steps_par(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, mas
     for s in range(nsteps):
         if t >= t_stop:
             break
-        _compute_forces_par(t, x, q, el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue, ptr, idx, f, m,
+        _compute_forces_par(t, x, q, el, C, fe, me, nloc, mloc, ue, ptr, idx, f, m, G, O,
                         ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, amp_val)
         acc[1] = 0.0
         _save_load_velocities(ld_node, v, w, vprev, wprev)
