@@ -2,7 +2,9 @@
 
 Straight fibres of 100 elements each (r = 5 um, 15 um elements, PET), ends fixed, initial
 transverse velocity (all element kernels busy, no contact). Serial and numba-parallel
-kernels (``NUMBA_NUM_THREADS`` threads, default all cores) side by side.
+kernels (``NUMBA_NUM_THREADS`` threads, default all cores) side by side, with the load average
+(the machine is shared: the parallel speed-up needs idle cores). Includes the checks every 50
+steps (stable step, energy balance). ns/el-step = serial wall time per element and step.
 
 Run: ``nice python benchmarks/bench_solver.py [--max-elements 1000000] [--threads 2]``
 """
@@ -36,7 +38,8 @@ def build(n_elements, per_fibre=100):
     return BeamSystem.from_arrays(nodes.reshape(-1, 3), el, 5e-6, Material.pet(), element_fibre=fib), nf, per_fibre
 
 
-def bench(n_elements, parallel, target_s=1.5):
+def bench(n_elements, parallel, target_s=1.0, repeat=3):
+    """Seconds per step (least wall and least CPU time of ``repeat`` timed blocks of steps)."""
     from solver import FixedNodes, Simulation
 
     s, nf, pf = build(n_elements)
@@ -45,16 +48,21 @@ def bench(n_elements, parallel, target_s=1.5):
     sim.v[:, 0] = 0.01
     sim.step(2)  # warm-up (compilation is cached)
     n = 2
-    while True:
+    while True:  # grow the block until it takes target_s
         t0 = time.perf_counter()
-        c0 = time.process_time()
         sim.step(n)
         el = time.perf_counter() - t0
-        cpu = time.process_time() - c0
         if el > target_s or n >= 200_000:
             break
         n = int(n * max(2.0, 1.2 * target_s / max(el, 1e-6)))
-    return s.n_elements, el / n, s.n_elements * n / el, s.n_elements * n / cpu
+    walls, cpus = [el], []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        c0 = time.process_time()
+        sim.step(n)
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    return s.n_elements, min(walls) / n, min(cpus) / n, n
 
 
 def main(argv=None):
@@ -67,16 +75,20 @@ def main(argv=None):
     if args.threads:
         numba.set_num_threads(args.threads)
     sizes = [s for s in (1_000, 10_000, 100_000, 1_000_000) if s <= args.max_elements]
-    print(f"numba threads: {numba.get_num_threads()}  (os.cpu_count() = {os.cpu_count()})")
-    print("wall = elapsed time; cpu = process time summed over threads (the machine is shared)")
-    print(f"{'elements':>9} | {'serial s/step':>13} {'Mupd/s':>7} {'Mupd/cpu-s':>10} | {'parallel s/step':>15} "
-          f"{'Mupd/s':>7} {'Mupd/cpu-s':>10} | speed-up (wall)")
-    for n in sizes:
-        E, ts, rs, cs = bench(n, False)
-        _, tp, rp, cp = bench(n, True)
-        print(f"{E:>9} | {ts:>13.3e} {rs / 1e6:>7.2f} {cs / 1e6:>10.2f} | {tp:>15.3e} {rp / 1e6:>7.2f} {cp / 1e6:>10.2f} | "
-              f"{ts / tp:>6.2f}")
+    from solver.integrate import PARALLEL_MIN_ELEMENTS
 
+    print(f"numba threads: {numba.get_num_threads()}  (os.cpu_count() = {os.cpu_count()}); load average "
+          f"{' '.join(f'{v:.2f}' for v in os.getloadavg())} (1, 5, 15 min) at the start")
+    print("wall = elapsed time, cpu = process time summed over threads (least of 3 blocks of steps; the machine is "
+          f"shared); default: parallel from PARALLEL_MIN_ELEMENTS = {PARALLEL_MIN_ELEMENTS} elements")
+    print(f"{'elements':>9} {'steps':>6} | {'serial s/step':>13} {'Mupd/s':>7} {'ns/el-step':>10} {'Mupd/cpu-s':>10} | "
+          f"{'parallel s/step':>15} {'Mupd/s':>7} {'Mupd/cpu-s':>10} | speed-up (wall)")
+    for n in sizes:
+        E, ts, cs, ns = bench(n, False)
+        _, tp, cp, _ = bench(n, True)
+        print(f"{E:>9} {ns:>6} | {ts:>13.3e} {E / ts / 1e6:>7.2f} {ts / E * 1e9:>10.1f} {E / cs / 1e6:>10.2f} | "
+              f"{tp:>15.3e} {E / tp / 1e6:>7.2f} {E / cp / 1e6:>10.2f} | {ts / tp:>6.2f}")
+    print(f"load average at the end: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
 
 if __name__ == "__main__":
     main()

@@ -87,3 +87,37 @@ def node_element_csr(n_nodes: int, elements: np.ndarray) -> tuple[np.ndarray, np
 def section_constants(radius_m: np.ndarray) -> dict[str, np.ndarray]:
     """Area A, second moment I and polar moment J of circular sections (E,) each."""
     return {"A_m2": math.pi * radius_m**2, "I_m4": 0.25 * math.pi * radius_m**4, "J_m4": 0.5 * math.pi * radius_m**4}
+
+
+def independent_parts(elements: np.ndarray, n_nodes: int, n_parts: int) -> tuple[np.ndarray, np.ndarray]:
+    """Split the elements into at most ``n_parts`` contiguous ranges that share no node.
+
+    A cut before element e is allowed when every node of the elements before it is below
+    every node of the elements from e on (fibres stored one after the other, as chains).
+    Cuts are placed at the allowed positions nearest to equal element counts.
+
+    Returns
+    -------
+    part_e, part_n : (P + 1,) int64
+        Element and node boundaries: part k owns elements part_e[k]..part_e[k+1]-1 and nodes
+        part_n[k]..part_n[k+1]-1 (nodes of no element go to the part below them). P = 1 when
+        no cut is allowed.
+    """
+    E = len(elements)
+    lo = elements.min(axis=1)
+    hi = elements.max(axis=1)
+    if E < 2:
+        return np.array([0, E], np.int64), np.array([0, n_nodes], np.int64)
+    pre_hi = np.maximum.accumulate(hi)[:-1]  # max node of elements < e, for e = 1..E-1
+    suf_lo = np.minimum.accumulate(lo[::-1])[::-1][1:]  # min node of elements >= e
+    cuts = np.flatnonzero(pre_hi < suf_lo) + 1
+    chosen = []
+    if cuts.size:
+        for k in range(1, n_parts):
+            i = int(np.searchsorted(cuts, k * E / n_parts))
+            best = min((c for c in cuts[max(0, i - 1):i + 1]), key=lambda c: abs(c - k * E / n_parts))
+            if (not chosen or best > chosen[-1]) and 0 < best < E:
+                chosen.append(int(best))
+    part_e = np.array([0] + chosen + [E], np.int64)
+    part_n = np.array([0] + [int(lo[c:].min()) for c in chosen] + [n_nodes], np.int64)
+    return part_e, part_n

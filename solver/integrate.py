@@ -17,8 +17,8 @@ from ct2fibre._shared.errors import InputError
 from . import bc as _bc
 from ._kernels import step as _k
 from ._kernels.beam import BLOCK, _beam_forces, _element_stress, _gather, _stable_dt, element_constants
-from .elements import (element_stable_dt, lumped_inertia, node_element_csr, reference_frames,
-                       section_stiffness)
+from .elements import (element_stable_dt, independent_parts, lumped_inertia, node_element_csr,
+                       reference_frames, section_stiffness)
 from .system import BeamSystem
 
 __all__ = ["Simulation", "SolverInstability", "ForceProvider"]
@@ -222,6 +222,7 @@ class Simulation:
         for p in self.providers:
             p.prepare(s, self.mass_kg)
         self._python_steps = bool(self.providers) or self._has_python_amp
+        self._parts = self._setup_parts() if self._par and not self._python_steps and not self._rps else None
         # prescribed motion (a moving reference point): the quasi-static damping then acts on the
         # velocity relative to its low-pass filtered value; with loads only it is plain mass damping
         self._driven = any(not b.fixed for b in self._rps)
@@ -341,6 +342,19 @@ class Simulation:
         self._amp_val = np.zeros(len(amp_kind))
         self._has_python_amp = any(fn is not None for fn in self._amp_fns)
 
+    def _setup_parts(self):
+        """Independent parts (fibres sharing no node) for the parallel kernels: each thread runs
+        its parts for a whole block of steps, one thread barrier per block (None if < 2 parts)."""
+        import numba
+
+        part_e, part_n = independent_parts(self._el, self.system.n_nodes, 4 * numba.get_num_threads())
+        if len(part_e) < 3:
+            return None
+        order = np.argsort(self._ld_node, kind="stable")  # loads sorted by node, ranges per part
+        ld = (self._ld_node[order], self._ld_F[order], self._ld_M[order], self._ld_amp[order])
+        part_ld = np.searchsorted(ld[0], part_n).astype(np.int64)
+        return part_e, part_n, part_ld, ld
+
     # ------------------------------------------------------------------ time step
     def stable_dt(self) -> float:
         """Current stable step without safety factor: min over elements and providers [s]."""
@@ -459,6 +473,18 @@ class Simulation:
                 self._dtv_next = self.dt
                 k += 1
             return k
+        if self._parts is not None:
+            part_e, part_n, part_ld, ld = self._parts
+            ndone = _k._run_steps_parts(
+                n, self.t, self.dt, self._dtv_next, self._damping(), self._damp_alpha(), self._vref, self._wref,
+                self._x, self._v, self._q, self._w, self.mass_kg, self.rotary_inertia_kgm2, self._fix, self._vprev,
+                self._wprev, self._f, self._m, self._el, self._C, self._nloc, self._mloc, self._ue, *ld,
+                self._amp_kind, self._amp_T, self._amp_tr, self._amp_val, part_e, part_n, part_ld, self._acc, t_stop)
+            self.t += ndone * self.dt
+            self.n_steps += ndone
+            if ndone:
+                self._dtv_next = self.dt
+            return ndone
         run = _k._run_steps_par if self._par else _k._run_steps_ser
         ndone = run(
             n, self.t, self.dt, self._dtv_next, self._damping(), self._damp_alpha(), self._vref, self._wref, self._x, self._v, self._q, self._w,

@@ -86,56 +86,66 @@ def element_constants(lam0, cg, ck, L0):
     return C
 
 
-@njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
-def _element_at(e, a, b, x, q, C):
-    """:func:`_beam_element` of element e (nodes a, b) read from the state and C."""
-    c = (e // BLOCK) * EC_ROWS * BLOCK + e % BLOCK
-    B = BLOCK
-    return _beam_element(q[a, 0], q[a, 1], q[a, 2], q[a, 3], q[b, 0], q[b, 1], q[b, 2], q[b, 3],
-                         x[b, 0] - x[a, 0], x[b, 1] - x[a, 1], x[b, 2] - x[a, 2],
-                         C[c], C[c + B], C[c + 2 * B], C[c + 3 * B], C[c + 4 * B], C[c + 5 * B], C[c + 6 * B],
-                         C[c + 7 * B], C[c + 8 * B], C[c + 9 * B], C[c + 10 * B], C[c + 11 * B], C[c + 12 * B],
-                         C[c + 13 * B], C[c + 14 * B], C[c + 15 * B], C[c + 16 * B])
-
-
 @njit(cache=True, parallel=True)
 def _beam_forces_par(x, q, el, C, fe, me, nloc, mloc, ue):
-    """Parallel version of :func:`_beam_forces` (chunks of elements over threads)."""
-    ne = el.shape[0]
-    nch = 64
-    size = (ne + nch - 1) // nch
+    """Parallel version of :func:`_beam_forces` (the blocks of elements over threads)."""
+    nb = (el.shape[0] + BLOCK - 1) // BLOCK
+    nch = min(nb, 64)
+    size = (nb + nch - 1) // nch
     for c in prange(nch):
-        e0 = c * size
-        e1 = min(ne, e0 + size)
-        if e0 < e1:
-            _beam_forces_range(e0, e1, x, q, el, C, fe, me, nloc, mloc, ue)
+        G = np.empty(11 * BLOCK)
+        O = np.empty(16 * BLOCK)
+        for k in range(c * size, min(nb, (c + 1) * size)):
+            _beam_forces_block(k, x, q, el, C, fe, me, nloc, mloc, ue, G, O)
 
 
 @njit(cache=True)
 def _beam_forces(x, q, el, C, fe, me, nloc, mloc, ue):
     """Element end forces/moments (E, 2, 3), local resultants (E, 3) and energies (E,) (serial)."""
-    _beam_forces_range(0, el.shape[0], x, q, el, C, fe, me, nloc, mloc, ue)
+    G = np.empty(11 * BLOCK)
+    O = np.empty(16 * BLOCK)
+    for k in range((el.shape[0] + BLOCK - 1) // BLOCK):
+        _beam_forces_block(k, x, q, el, C, fe, me, nloc, mloc, ue, G, O)
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")
-def _beam_forces_range(e0, e1, x, q, el, C, fe, me, nloc, mloc, ue):
-    """Element end forces/moments of elements e0..e1-1 into fe, me (E, 2, 3)."""
-    for e in range(e0, e1):
-        r = _element_at(e, el[e, 0], el[e, 1], x, q, C)
+def _gather_block(e0, n, x, q, el, G):
+    """End rotations and chords of elements e0..e0+n-1 into G (11 rows of BLOCK)."""
+    B = BLOCK
+    for j in range(n):
+        a = el[e0 + j, 0]
+        b = el[e0 + j, 1]
+        for d in range(4):
+            G[d * B + j] = q[a, d]
+            G[(4 + d) * B + j] = q[b, d]
         for d in range(3):
-            fe[e, 0, d] = r[d]
-            fe[e, 1, d] = -r[d]
-            me[e, 0, d] = r[3 + d]
-            me[e, 1, d] = r[6 + d]
-            nloc[e, d] = r[9 + d]
-            mloc[e, d] = r[12 + d]
-        ue[e] = r[15]
+            G[(8 + d) * B + j] = x[b, d] - x[a, d]
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _beam_forces_block(k, x, q, el, C, fe, me, nloc, mloc, ue, G, O):
+    """Block k of elements into the end arrays fe, me (E, 2, 3) and nloc, mloc, ue."""
+    B = BLOCK
+    e0 = k * B
+    n = min(B, el.shape[0] - e0)
+    _gather_block(e0, n, x, q, el, G)
+    _beam_block(n, k * EC_ROWS * B, G, C, O)
+    for j in range(n):
+        e = e0 + j
+        for d in range(3):
+            fe[e, 0, d] = O[d * B + j]
+            fe[e, 1, d] = -O[d * B + j]
+            me[e, 0, d] = O[(3 + d) * B + j]
+            me[e, 1, d] = O[(6 + d) * B + j]
+            nloc[e, d] = O[(9 + d) * B + j]
+            mloc[e, d] = O[(12 + d) * B + j]
+        ue[e] = O[15 * B + j]
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _beam_block(n, c0, G, C, O):
-    """Elements of one block from the gathered node data G (11 rows of BLOCK) and the element
-    constants C[c0:] (17 rows of BLOCK) into O (16 rows of BLOCK), all flat.
+    """n elements (within one block of C) from the gathered node data G (11 rows of BLOCK) and
+    the element constants C[c0:] (17 rows BLOCK apart) into O (16 rows of BLOCK), all flat.
 
     Three flat arrays, rows a compile-time BLOCK apart: this loop vectorises (SIMD over the
     elements of the block).
@@ -162,41 +172,41 @@ def _beam_block(n, c0, G, C, O):
         O[15 * B + j] = r[15]
 
 
-@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+@njit(cache=True)
 def _beam_forces_add(x, q, el, C, nloc, mloc, ue, f, m, G, O):
-    """Serial: nodal forces and moments of all elements into f, m (N, 3) (overwritten).
+    """Serial: nodal forces and moments of all elements into f, m (N, 3) (overwritten)."""
+    _beam_forces_add_range(0, el.shape[0], 0, f.shape[0], x, q, el, C, nloc, mloc, ue, f, m, G, O)
 
-    Blocks of ``BLOCK`` elements: gather the end rotations and chords into G (11 * BLOCK),
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _beam_forces_add_range(e0, e1, n0, n1, x, q, el, C, nloc, mloc, ue, f, m, G, O):
+    """Forces and moments of elements e0..e1-1 into the nodes n0..n1-1 of f, m (overwritten there).
+
+    The elements must touch only those nodes. Pieces of at most ``BLOCK`` elements that do
+    not cross a block of C: gather the end rotations and chords into G (11 * BLOCK),
     compute them with the vectorised :func:`_beam_block` into O (16 * BLOCK), then add the
     end forces and moments to the nodes (no per-element end arrays, no node gather pass).
     """
-    f[:] = 0.0
-    m[:] = 0.0
-    E = el.shape[0]
+    f[n0:n1] = 0.0
+    m[n0:n1] = 0.0
     B = BLOCK
-    for e0 in range(0, E, B):
-        n = min(B, E - e0)
+    e = e0
+    while e < e1:
+        n = min(e1, (e // B + 1) * B) - e
+        _gather_block(e, n, x, q, el, G)
+        _beam_block(n, (e // B) * EC_ROWS * B + e % B, G, C, O)
         for j in range(n):
-            a = el[e0 + j, 0]
-            b = el[e0 + j, 1]
-            for d in range(4):
-                G[d * B + j] = q[a, d]
-                G[(4 + d) * B + j] = q[b, d]
-            for d in range(3):
-                G[(8 + d) * B + j] = x[b, d] - x[a, d]
-        _beam_block(n, (e0 // B) * EC_ROWS * B, G, C, O)
-        for j in range(n):
-            e = e0 + j
-            a = el[e, 0]
-            b = el[e, 1]
+            a = el[e + j, 0]
+            b = el[e + j, 1]
             for d in range(3):
                 f[a, d] += O[d * B + j]
                 f[b, d] -= O[d * B + j]
                 m[a, d] += O[(3 + d) * B + j]
                 m[b, d] += O[(6 + d) * B + j]
-                nloc[e, d] = O[(9 + d) * B + j]
-                mloc[e, d] = O[(12 + d) * B + j]
-            ue[e] = O[15 * B + j]
+                nloc[e + j, d] = O[(9 + d) * B + j]
+                mloc[e + j, d] = O[(12 + d) * B + j]
+            ue[e + j] = O[15 * B + j]
+        e += n
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")

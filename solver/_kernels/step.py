@@ -24,7 +24,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .beam import FASTMATH, _beam_forces_add, _beam_forces_par, _gather_par
+from .beam import BLOCK, FASTMATH, _beam_forces_add, _beam_forces_add_range, _beam_forces_par, _gather_par
 
 FIX_T = 1
 FIX_R = 2
@@ -414,3 +414,66 @@ def _run_steps_par(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, mas
         if not math.isfinite(acc[4]):
             break
     return n_done
+
+
+@njit(cache=True, parallel=True)
+def _run_steps_parts(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, mass, jrot, fix, vprev, wprev, f, m,
+                     el, C, nloc, mloc, ue, ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, amp_val,
+                     part_e, part_n, part_ld, acc, t_stop):
+    """Independent parts over threads, each for all the steps (one thread barrier per call).
+
+    Part k owns the elements part_e[k]..part_e[k+1]-1, the nodes part_n[k]..part_n[k+1]-1
+    and the loads part_ld[k]..part_ld[k+1]-1 (loads sorted by node); no element or load of
+    one part touches another part's nodes, and there are no reference points. Same steps,
+    arithmetic and energy bookkeeping as :func:`_run_steps_ser` (energy sums in another
+    order), but no early stop on non-finite values (the caller's checks catch them).
+    Returns the number of steps taken.
+    """
+    n_do = 0
+    tt = t
+    for s in range(nsteps):
+        if tt >= t_stop:
+            break
+        tt += dt
+        n_do += 1
+    nparts = part_e.shape[0] - 1
+    wext = 0.0
+    wtail = 0.0
+    dsum = 0.0
+    dtail = 0.0
+    ke = 0.0
+    for k in prange(nparts):
+        e0, e1 = part_e[k], part_e[k + 1]
+        n0, n1 = part_n[k], part_n[k + 1]
+        l0, l1 = part_ld[k], part_ld[k + 1]
+        G = np.empty(11 * BLOCK)
+        O = np.empty(16 * BLOCK)
+        a = np.zeros(5)
+        tk = t
+        dtv = dtv0
+        for s in range(n_do):
+            _beam_forces_add_range(e0, e1, n0, n1, x, q, el, C, nloc, mloc, ue, f, m, G, O)
+            _add_loads(tk, f, m, ld_node[l0:l1], ld_F[l0:l1], ld_M[l0:l1], ld_amp[l0:l1], amp_kind, amp_T, amp_tr,
+                       amp_val)
+            a[1] = 0.0
+            _save_load_velocities(ld_node[l0:l1], v, w, vprev, wprev)
+            kk, dd, dt_ = _advance_range(n0, n1, dtv, dt, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot, fix)
+            a[2] += dd
+            a[3] = dt_
+            a[4] = kk
+            _load_work(tk, dtv, v, w, vprev, wprev, ld_node[l0:l1], ld_F[l0:l1], ld_M[l0:l1], ld_amp[l0:l1], amp_kind,
+                       amp_T, amp_tr, amp_val, a)
+            tk += dt
+            dtv = dt
+        wext += a[0]
+        wtail += a[1]
+        dsum += a[2]
+        dtail += a[3]
+        ke += a[4]
+    if n_do > 0:
+        acc[0] += wext
+        acc[1] = wtail
+        acc[2] += dsum
+        acc[3] = dtail
+        acc[4] = ke
+    return n_do

@@ -184,6 +184,38 @@ def test_parallel_kernels_match_serial():
     np.testing.assert_allclose(res[0], res[1], rtol=0, atol=1e-18)
 
 
+def test_independent_fibres_run_in_parallel_parts_like_serial():
+    # 3 fibres of 150 elements (pieces cross the 128-element blocks), loads on each fibre:
+    # the parallel path runs each fibre for whole blocks of steps; same arithmetic as serial
+    from solver.elements import independent_parts
+
+    nf, ne = 3, 150
+    x = np.zeros((nf, ne + 1, 3))
+    x[:, :, 0] = np.arange(nf)[:, None] * 2e-5
+    x[:, :, 2] = np.linspace(0.0, 2e-3, ne + 1)[None, :]
+    base = (np.arange(nf) * (ne + 1))[:, None]
+    e0 = (base + np.arange(ne)[None, :]).ravel()
+    s = BeamSystem.from_arrays(x.reshape(-1, 3), np.c_[e0, e0 + 1], R, MAT)
+    part_e, part_n = independent_parts(s.elements, s.n_nodes, 8)
+    np.testing.assert_array_equal(part_e, [0, 150, 300, 450])
+    np.testing.assert_array_equal(part_n, [0, 151, 302, 453])
+    ends = np.r_[base.ravel(), base.ravel() + ne]
+    res = []
+    for par in (False, True):
+        sim = Simulation(s, bcs=[FixedNodes(ends), NodalLoad(base.ravel() + ne // 2, force_N=(1e-3, 0, 0),
+                                                             amplitude=SmoothRamp.unit(1e-7))],
+                         parallel=par, damping_per_s=1e4)
+        assert (sim._parts is not None) == par
+        sim.omega[:, 1] = 1e3
+        sim.step(300)
+        res.append((sim.x.copy(), sim.rotations.copy(), sim.energies()))
+    np.testing.assert_array_equal(res[0][0], res[1][0])
+    np.testing.assert_array_equal(res[0][1], res[1][1])
+    for k in ("kinetic_J", "internal_J", "damping_J", "external_work_J"):
+        assert res[1][2][k] == pytest.approx(res[0][2][k], rel=1e-12, abs=0)
+    assert res[0][2]["external_work_J"] > 0 and res[0][2]["energy_balance_error"] < 1e-4
+
+
 def test_bad_input_messages():
     s = straight(4)
     with pytest.raises(InputError, match="share node"):
