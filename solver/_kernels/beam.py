@@ -31,15 +31,16 @@ FASTMATH = {"contract", "arcp", "nsz", "reassoc"}
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
-def _jl_coeffs(t, c, s):
+def _jl_coeffs(t, c, s, small):
     """alpha1 = (1 - cos t)/t^2, alpha2 = (t - sin t)/t^3 of the SO(3) left Jacobian.
 
     ``c = cos t``, ``s = sin t`` are given (the half-angle quaternion of the element holds
     them), so no trigonometric calls; 1 - cos t = s^2 / (1 + c) has no cancellation. Below
-    t = 0.05 the series (to t^8: truncation < 1e-21) avoids the cancellation in t - sin t.
+    t = 0.05 the series (to t^8: truncation < 1e-21) avoids the cancellation in t - sin t;
+    ``small`` (a constant: the caller knows t < 0.05) keeps only the series.
     """
     t2 = t * t
-    if t < 0.05:
+    if small or t < 0.05:
         a1 = 0.5 - t2 * (1.0 / 24.0 - t2 * (1.0 / 720.0 - t2 * (1.0 / 40320.0 - t2 * (1.0 / 3628800.0))))
         a2 = 1.0 / 6.0 - t2 * (1.0 / 120.0 - t2 * (1.0 / 5040.0 - t2 * (1.0 / 362880.0 - t2 * (1.0 / 39916800.0))))
         return a1, a2
@@ -47,15 +48,15 @@ def _jl_coeffs(t, c, s):
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
-def _jlinv_beta(th, ch, sh):
+def _jlinv_beta(th, ch, sh, small):
     """beta = 1/th^2 - (1 + cos th)/(2 th sin th) of the inverse left Jacobian.
 
     ``ch = cos(th/2)``, ``sh = sin(th/2)`` are given: (1 + cos th)/(2 th sin th) =
     ch / (2 th sh), no trigonometric calls. Below th = 0.1 the series (to th^8: truncation
-    < 1e-20) avoids the cancellation.
+    < 1e-20) avoids the cancellation; ``small`` (a constant: th < 0.1) keeps only the series.
     """
     t2 = th * th
-    if th < 0.1:
+    if small or th < 0.1:
         return 1.0 / 12.0 + t2 * (1.0 / 720.0 + t2 * (1.0 / 30240.0 + t2 * (1.0 / 1209600.0 + t2 * (1.0 / 47900160.0))))
     return (1.0 / th - 0.5 * ch / sh) / th
 
@@ -147,13 +148,31 @@ def _beam_block(n, c0, G, C, O):
     """n elements (within one block of C) from the gathered node data G (11 rows of BLOCK) and
     the element constants C[c0:] (17 rows BLOCK apart) into O (16 rows of BLOCK), all flat.
 
-    Three flat arrays, rows a compile-time BLOCK apart: this loop vectorises (SIMD over the
-    elements of the block).
+    Three flat arrays, rows a compile-time BLOCK apart: the loops vectorise (SIMD over the
+    elements of the block). A block whose relative rotations are all below 0.1 rad (nearly
+    always) runs the small-angle version (series only: fewer divisions and square roots).
     """
+    B = BLOCK
+    large = 0
+    for j in range(n):
+        rw = G[j] * G[4 * B + j] + G[B + j] * G[5 * B + j] + G[2 * B + j] * G[6 * B + j] + G[3 * B + j] * G[7 * B + j]
+        rx = G[j] * G[5 * B + j] - G[4 * B + j] * G[B + j] - (G[2 * B + j] * G[7 * B + j] - G[3 * B + j] * G[6 * B + j])
+        ry = G[j] * G[6 * B + j] - G[4 * B + j] * G[2 * B + j] - (G[3 * B + j] * G[5 * B + j] - G[B + j] * G[7 * B + j])
+        rz = G[j] * G[7 * B + j] - G[4 * B + j] * G[3 * B + j] - (G[B + j] * G[6 * B + j] - G[2 * B + j] * G[5 * B + j])
+        large += 1 if rx * rx + ry * ry + rz * rz > 0.0025 * rw * rw else 0
+    if large == 0:
+        _block_loop(n, c0, G, C, O, True)
+    else:
+        _block_loop(n, c0, G, C, O, False)
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
+def _block_loop(n, c0, G, C, O, small):
+    """The element loop of :func:`_beam_block` (``small`` a constant at each call)."""
     B = BLOCK
     for j in range(n):
         r = _beam_element(G[0 * B + j], G[1 * B + j], G[2 * B + j], G[3 * B + j], G[4 * B + j], G[5 * B + j], G[6 * B + j], G[7 * B + j], G[8 * B + j], G[9 * B + j], G[10 * B + j],
-                          C[c0 + 0 * B + j], C[c0 + 1 * B + j], C[c0 + 2 * B + j], C[c0 + 3 * B + j], C[c0 + 4 * B + j], C[c0 + 5 * B + j], C[c0 + 6 * B + j], C[c0 + 7 * B + j], C[c0 + 8 * B + j], C[c0 + 9 * B + j], C[c0 + 10 * B + j], C[c0 + 11 * B + j], C[c0 + 12 * B + j], C[c0 + 13 * B + j], C[c0 + 14 * B + j], C[c0 + 15 * B + j], C[c0 + 16 * B + j])
+                          C[c0 + 0 * B + j], C[c0 + 1 * B + j], C[c0 + 2 * B + j], C[c0 + 3 * B + j], C[c0 + 4 * B + j], C[c0 + 5 * B + j], C[c0 + 6 * B + j], C[c0 + 7 * B + j], C[c0 + 8 * B + j], C[c0 + 9 * B + j], C[c0 + 10 * B + j], C[c0 + 11 * B + j], C[c0 + 12 * B + j], C[c0 + 13 * B + j], C[c0 + 14 * B + j], C[c0 + 15 * B + j], C[c0 + 16 * B + j], small)
         O[0 * B + j] = r[0]
         O[1 * B + j] = r[1]
         O[2 * B + j] = r[2]
@@ -195,18 +214,59 @@ def _beam_forces_add_range(e0, e1, n0, n1, x, q, el, C, nloc, mloc, ue, f, m, G,
         n = min(e1, (e // B + 1) * B) - e
         _gather_block(e, n, x, q, el, G)
         _beam_block(n, (e // B) * EC_ROWS * B + e % B, G, C, O)
-        for j in range(n):
-            a = el[e + j, 0]
-            b = el[e + j, 1]
-            for d in range(3):
-                f[a, d] += O[d * B + j]
-                f[b, d] -= O[d * B + j]
-                m[a, d] += O[(3 + d) * B + j]
-                m[b, d] += O[(6 + d) * B + j]
-                nloc[e + j, d] = O[(9 + d) * B + j]
-                mloc[e + j, d] = O[(12 + d) * B + j]
-            ue[e + j] = O[15 * B + j]
+        _scatter_block(e, n, el, O, f, m, nloc, mloc, ue)
         e += n
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _scatter_block(e0, n, el, O, f, m, nloc, mloc, ue):
+    """Add the end forces/moments of elements e0..e0+n-1 (O, 16 rows of BLOCK) to the nodes.
+
+    Along a chain (node a of an element = node b of the one before) the b-end share is carried
+    in registers to the next element instead of a store and reload of the same node.
+    """
+    B = BLOCK
+    pb = -1
+    cf0 = cf1 = cf2 = cm0 = cm1 = cm2 = 0.0
+    for j in range(n):
+        a = el[e0 + j, 0]
+        b = el[e0 + j, 1]
+        fa0, fa1, fa2 = O[j], O[B + j], O[2 * B + j]
+        ma0, ma1, ma2 = O[3 * B + j], O[4 * B + j], O[5 * B + j]
+        if a == pb:
+            fa0 += cf0
+            fa1 += cf1
+            fa2 += cf2
+            ma0 += cm0
+            ma1 += cm1
+            ma2 += cm2
+        elif pb >= 0:
+            f[pb, 0] += cf0
+            f[pb, 1] += cf1
+            f[pb, 2] += cf2
+            m[pb, 0] += cm0
+            m[pb, 1] += cm1
+            m[pb, 2] += cm2
+        f[a, 0] += fa0
+        f[a, 1] += fa1
+        f[a, 2] += fa2
+        m[a, 0] += ma0
+        m[a, 1] += ma1
+        m[a, 2] += ma2
+        cf0, cf1, cf2 = -O[j], -O[B + j], -O[2 * B + j]
+        cm0, cm1, cm2 = O[6 * B + j], O[7 * B + j], O[8 * B + j]
+        pb = b
+        for d in range(3):
+            nloc[e0 + j, d] = O[(9 + d) * B + j]
+            mloc[e0 + j, d] = O[(12 + d) * B + j]
+        ue[e0 + j] = O[15 * B + j]
+    if pb >= 0:
+        f[pb, 0] += cf0
+        f[pb, 1] += cf1
+        f[pb, 2] += cf2
+        m[pb, 0] += cm0
+        m[pb, 1] += cm1
+        m[pb, 2] += cm2
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
@@ -218,15 +278,23 @@ def _rotmat9(w, x, y, z):
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
-def _half_angle_factor(s, rw):
+def _half_angle_factor(s, rw, small):
     """fac = th / s with th = 2 atan2(s, rw) for s >= 0, rw >= 0 (fac = 2 / rw at s = 0).
 
     Branch-free, so that the element loop vectorises: three half-angle steps
     tan(a/2) = t / (1 + sqrt(1 + t^2)) take tan(th/4) = s / (1 + rw) down to
     t3 = tan(th/16) <= tan(pi/16), then atan(t3) / t3 by its series to t3^22 (truncation
     below 1e-17; measured relative error <= 7e-16 over 0..pi). No singularity at s = 0:
-    th / s = 16 (atan(t3) / t3) / ((1 + rw)(1 + r1)(1 + r2)).
+    th / s = 16 (atan(t3) / t3) / ((1 + rw)(1 + r1)(1 + r2)). ``small`` (a constant: the
+    caller knows s <= 0.05 rw) uses the series of atan(z) / z, z = s / rw, to z^16 instead
+    (truncation < 1e-24).
     """
+    if small:
+        ir = 1.0 / rw
+        z = s * ir
+        z = z * z
+        return 2.0 * ir * (1.0 - z * (1.0 / 3.0 - z * (0.2 - z * (1.0 / 7.0 - z * (1.0 / 9.0 - z * (
+            1.0 / 11.0 - z * (1.0 / 13.0 - z * (1.0 / 15.0 - z * (1.0 / 17.0)))))))))
     t1 = s / (1.0 + rw)
     r1 = math.sqrt(1.0 + t1 * t1)
     t2 = t1 / (1.0 + r1)
@@ -240,13 +308,14 @@ def _half_angle_factor(s, rw):
 
 @njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
 def _beam_element(aw, ax, ay, az, bw, bx, by, bz, dx, dy, dz, l00, l01, l02, l10, l11, l12, l20, l21, l22,
-                  cg0, cg1, cg2, ck0, ck1, ck2, Le, il):
+                  cg0, cg1, cg2, ck0, ck1, ck2, Le, il, small):
     """One element from scalars: end rotations qa, qb, chord d = x_b - x_a, reference frame
     lam0 (row-major), stiffnesses Cg, Ck, L0 and 1 / L0.
 
     Returns 16 scalars: the force on node a (node b gets its negative), the moment on a, the
     moment on b, the local resultants n and m, and the element energy. Branch-free (the small
-    angle series are selects), so a loop over elements vectorises.
+    angle series are selects), so a loop over elements vectorises. ``small`` (a constant
+    True when the relative rotation is below 0.1 rad: s <= 0.05 rw) keeps only the series.
     """
     # relative rotation qr = conj(qa) * qb (in a's material coordinates)
     rw = aw * bw + ax * bx + ay * by + az * bz
@@ -256,7 +325,7 @@ def _beam_element(aw, ax, ay, az, bw, bx, by, bz, dx, dy, dz, l00, l01, l02, l10
     sg = 1.0 if rw >= 0.0 else -1.0  # the shorter of q and -q
     rw, rx, ry, rz = sg * rw, sg * rx, sg * ry, sg * rz
     s = math.sqrt(rx * rx + ry * ry + rz * rz)
-    fac = _half_angle_factor(s, rw)
+    fac = _half_angle_factor(s, rw, small)
     th = fac * s
     px, py, pz = fac * rx, fac * ry, fac * rz  # phi
     # half rotation sqrt(qr) = normalize(1 + qr), midpoint qm = qa * qh
@@ -305,7 +374,7 @@ def _beam_element(aw, ax, ay, az, bw, bx, by, bz, dx, dy, dz, l00, l01, l02, l10
     yy = a01 * gx + a11 * gy + a21 * gz
     yz = a02 * gx + a12 * gy + a22 * gz
     # y1 = J_l(phi/2)^T y = y - a1 (h x y) + a2 h x (h x y), h = phi / 2
-    c1, c2 = _jl_coeffs(0.5 * th, rw, s)  # (rw, s) = (cos, sin) of th / 2
+    c1, c2 = _jl_coeffs(0.5 * th, rw, s, small)  # (rw, s) = (cos, sin) of th / 2
     hx2, hy2, hz2 = 0.5 * px, 0.5 * py, 0.5 * pz
     cx = hy2 * yz - hz2 * yy
     cy = hz2 * yx - hx2 * yz
@@ -317,7 +386,7 @@ def _beam_element(aw, ax, ay, az, bw, bx, by, bz, dx, dy, dz, l00, l01, l02, l10
     y1y = yy - c1 * cy + c2 * ccy
     y1z = yz - c1 * cz + c2 * ccz
     # the bending part z = lam0 mloc also needs J_l^{-T}(phi); then rotate by R_a
-    beta = _jlinv_beta(th, rw, s)
+    beta = _jlinv_beta(th, rw, s, small)
     zx = l00 * m0 + l01 * m1 + l02 * m2
     zy = l10 * m0 + l11 * m1 + l12 * m2
     zz = l20 * m0 + l21 * m1 + l22 * m2
