@@ -15,10 +15,11 @@ Verlet at dt = 0.6 L_e / c with its physical rotary inertia ("rot1"; measured: 0
 stable on the cantilever, 0.7 is not), or with the bending rotary inertia doubled ("rot2", as
 our default isotropic polar inertia) at dt = 0.8 L_e / c (0.95 stable, 1.0 not). Ours runs in
 SI with its automatic stable step (safety 0.8; the axial limit L_e / c with the default rotary
-inertia, the shear-rotation mode with the physical one, ``rotary_inertia_scaling=0.5``). Each run is done once to compile / warm up, then
-``--repeat`` times or, for short runs, for about ``--min-time`` seconds; the table gives the
-run with the least CPU time (the machine is shared, single runs of the small problems vary by
-tens of percent).
+inertia, the shear-rotation mode with the physical one, ``rotary_inertia_scaling=0.5``).
+Each run is done once to compile / warm up, then in ``--repeat`` rounds that run every
+variant in turn (short runs repeated, about ``--min-time`` seconds per variant in all); the
+table gives the run with the least CPU time (the machine is shared: single runs of the small
+problems vary by tens of percent, up to 2x under load).
 
 Run: ``nice python benchmarks/bench_pyelastica.py [--tol 1e-3] [--repeat 3]``
 """
@@ -171,9 +172,10 @@ PAIRS = (
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tol", type=float, default=1e-3)
-    ap.add_argument("--repeat", type=int, default=3, help="least number of timed runs per variant (least CPU kept)")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="rounds; each round runs every variant (interleaved), least CPU time kept")
     ap.add_argument("--min-time", type=float, default=1.0,
-                    help="repeat short runs until about this CPU time [s] per variant (filters preemption)")
+                    help="short runs are repeated within the rounds for about this CPU time [s] per variant")
     args = ap.parse_args(argv)
     from solver import Material
 
@@ -185,14 +187,20 @@ def main(argv=None):
     for problem, n in (("cantilever", 20), ("tension", 20), ("tension", 100)):
         T1 = 2 * math.pi / omega1(problem, n, mat)
         t_ramp, t_max = 1.0 * T1, 40 * T1
+        per_round = {}
         for label, code, kw in VARIANTS:
             first = fns[code](problem, n, args.tol, t_ramp, t_max, **kw)  # compile / warm up
-            k = max(1, args.repeat, int(args.min_time / max(first[4], 1e-6)))
-            runs = [fns[code](problem, n, args.tol, t_ramp, t_max, **kw) for _ in range(k)]
-            res[problem, n, label] = min(runs, key=lambda r: r[4])
+            per_round[label] = max(1, int(args.min_time / args.repeat / max(first[4], 1e-6)))
+            res[problem, n, label] = first
+        for _ in range(max(1, args.repeat)):  # rounds: the variants interleaved under the same load
+            for label, code, kw in VARIANTS:
+                for _ in range(per_round[label]):
+                    r = fns[code](problem, n, args.tol, t_ramp, t_max, **kw)
+                    if r[4] < res[problem, n, label][4]:
+                        res[problem, n, label] = r
     c = mat.wave_speed_m_s
-    print(f"tolerance on the static answer: {args.tol:g}; wall = elapsed, cpu = process time (least of at least "
-          f"{args.repeat} runs, short runs repeated for {args.min_time:g} s); L/c = {LE / c:.3g} s")
+    print(f"tolerance on the static answer: {args.tol:g}; wall = elapsed, cpu = process time (least over "
+          f"{args.repeat} interleaved rounds, short runs repeated for ~{args.min_time:g} s); L/c = {LE / c:.3g} s")
     print(f"{'problem':>10} {'elem':>4} {'variant':>13} | {'wall s':>7} {'cpu s':>7} {'steps':>7} {'error':>9} "
           f"{'dt_s':>9} {'dt c/L':>6} | {'Mupd/cpu-s':>10} {'ns/el-step':>10}")
     for (problem, n, label), (w, st, err, dt, cpu) in res.items():

@@ -80,10 +80,12 @@ class SolverInstability(RuntimeError):
 
 _TINY = 1e-300
 #: element count from which the kernels run in parallel threads (numba prange) by default.
-#: benchmarks/bench_solver.py on the shared 2-core machine (load ~12): parallel/serial speed-up
-#: 0.03 at 1e3, 0.14 at 1e4, 0.42 at 1e5, 0.99 at 1e6 elements (three thread barriers per step
-#: stall when the cores are oversubscribed), so serial is the default below 5e5 elements;
-#: pass ``parallel=True`` on a dedicated machine.
+#: Independent fibres (no shared node, no reference point, no force provider) run over the
+#: threads for whole blocks of steps (one barrier per ``check_every`` steps); otherwise three
+#: barriers per step. benchmarks/bench_solver.py on the shared 2-core machine at load ~9:
+#: parallel/serial 0.54 at 1e3, 0.56 at 1e4, 0.82 at 1e5, 0.62 at 1e6 elements (the cores were
+#: oversubscribed, so a speed-up could not show); hence serial below 5e5 elements until it is
+#: re-measured on idle cores. ``parallel=True`` forces the threads.
 PARALLEL_MIN_ELEMENTS = 500_000
 
 

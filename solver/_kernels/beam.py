@@ -13,8 +13,14 @@ with the energy ``U = L0 / 2 (gamma . Cg gamma + kappa . Ck kappa)``, ``Cg = (kG
 ``Ck = (EI, EI, GJ)``. The nodal forces and moments are the exact derivatives of U (the
 variations of the midpoint frame and of ``phi`` use the SO(3) left Jacobian), so the
 explicit integration conserves energy to O(dt^2) and the energy balance is a real check.
-Cost: about 400 flops per element and step, O(E); parallel over elements (prange), the
-element end forces are gathered per node through a node-to-element CSR table (no atomics).
+Cost: about 450 flops per element and step, O(E). The element arithmetic runs SIMD over
+blocks of ``BLOCK`` elements: the end rotations and chords are gathered into a flat scratch
+block, :func:`_beam_block` computes the block branch-free (no trigonometric calls: the angle
+comes from a half-angle atan series, the SO(3) Jacobian coefficients from the half-angle
+quaternion; blocks of small relative rotations use the series alone), and the end forces are
+scattered to the nodes (serial) or written per element end and gathered per node through a
+node-to-element CSR table (parallel, no atomics). Element constants live in one blocked SoA
+table (:func:`element_constants`).
 """
 
 from __future__ import annotations
