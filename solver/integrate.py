@@ -827,19 +827,23 @@ class Simulation:
         net = np.zeros(3)
         big = 0.0
         for b in self.bcs:
-            kind = self._bc_kind[id(b)][0]
+            kind, k = self._bc_kind[id(b)]
             if kind == "load":
                 F = b.value(self.t) * b.force_N.sum(0)
-            else:
-                F = self.reaction(b)[0]
+            elif kind == "rp":
+                F = self._rp_react[k, :3]
+            elif b.dofs == "rotation":
+                continue  # no force reaction
+            else:  # the force part of reaction() without its moment
+                F = -self._f[b.nodes].sum(0)
             net += F
-            big = max(big, float(np.linalg.norm(F)))
+            big = max(big, math.sqrt(float(F @ F)))
         ea_max = getattr(self, "_ea_max", None)
         if ea_max is None:
             ea_max = self._ea_max = float(self._cg[:, 2].max())
         if big <= 1e-12 * ea_max:  # no force to speak of (strain 1e-12)
             return 0.0, 0.0
-        return float(np.linalg.norm(net)), big
+        return math.sqrt(float(net @ net)), big
 
     def rp_displacement(self, bc) -> np.ndarray:
         """Current displacement of a ReferencePoint from its reference position, (3,) [m]."""
