@@ -191,6 +191,10 @@ class Simulation:
             self._ms_e = np.maximum(self._ms_e, need)
         self.target_dt_s = target_dt_s
         self.mass_kg, self.rotary_inertia_kgm2 = lumped_inertia(s, self._ms_e, self.rotary_inertia_scaling)
+        # reciprocals for the node update (inf where a node has no element, as dt / 0 before)
+        self._inv_mass = np.divide(1.0, self.mass_kg, out=np.full(s.n_nodes, np.inf), where=self.mass_kg > 0)
+        self._inv_jrot = np.divide(1.0, self.rotary_inertia_kgm2, out=np.full(s.n_nodes, np.inf),
+                                   where=self.rotary_inertia_kgm2 > 0)
         self.added_mass_pct = float(100.0 * (self.mass_kg.sum() - s.node_mass_kg.sum()) / s.node_mass_kg.sum())
 
         # geometry/stiffness arrays
@@ -432,7 +436,7 @@ class Simulation:
         _k._save_load_velocities(self._ld_node, self._v, self._w, self._vprev, self._wprev)
         adv = _k._advance_nodes_par if self._par else _k._advance_nodes
         adv(dtv, dt, self._damping(), self._damp_alpha(), self._vref, self._wref, self._x, self._v, self._q, self._w, self._f, self._m,
-                          self.mass_kg, self.rotary_inertia_kgm2, self._fix, self._acc)
+            self.mass_kg, self.rotary_inertia_kgm2, self._inv_mass, self._inv_jrot, self._fix, self._acc)
         _k._advance_rps(t, dtv, dt, self._x, self._v, self._q, self._w, self._f, self._m, self.mass_kg,
                         self.rotary_inertia_kgm2, self._rp_ptr, self._rp_nodes, self._rp_r0, self._rp_c0,
                         self._rp_vec, self._rp_amp, self._rp_free, self._rp_c, self._rp_V, self._rp_q, self._rp_W,
@@ -479,8 +483,8 @@ class Simulation:
             part_e, part_n, part_ld, ld = self._parts
             ndone = _k._run_steps_parts(
                 n, self.t, self.dt, self._dtv_next, self._damping(), self._damp_alpha(), self._vref, self._wref,
-                self._x, self._v, self._q, self._w, self.mass_kg, self.rotary_inertia_kgm2, self._fix, self._vprev,
-                self._wprev, self._f, self._m, self._el, self._C, self._nloc, self._mloc, self._ue, *ld,
+                self._x, self._v, self._q, self._w, self.mass_kg, self.rotary_inertia_kgm2, self._inv_mass,
+                self._inv_jrot, self._fix, self._vprev, self._wprev, self._f, self._m, self._el, self._C, self._nloc, self._mloc, self._ue, *ld,
                 self._amp_kind, self._amp_T, self._amp_tr, self._amp_val, part_e, part_n, part_ld, self._acc, t_stop)
             self.t += ndone * self.dt
             self.n_steps += ndone
@@ -490,8 +494,8 @@ class Simulation:
         run = _k._run_steps_par if self._par else _k._run_steps_ser
         ndone = run(
             n, self.t, self.dt, self._dtv_next, self._damping(), self._damp_alpha(), self._vref, self._wref, self._x, self._v, self._q, self._w,
-            self.mass_kg, self.rotary_inertia_kgm2, self._fix, self._vprev, self._wprev, self._f, self._m,
-            self._el, self._C, self._fe, self._me, self._nloc, self._mloc,
+            self.mass_kg, self.rotary_inertia_kgm2, self._inv_mass, self._inv_jrot, self._fix, self._vprev, self._wprev,
+            self._f, self._m, self._el, self._C, self._fe, self._me, self._nloc, self._mloc,
             self._ue, self._ptr, self._idx, self._G, self._O, self._ld_node, self._ld_F, self._ld_M, self._ld_amp, self._amp_kind,
             self._amp_T, self._amp_tr, self._amp_val, self._rp_ptr, self._rp_nodes, self._rp_r0, self._rp_c0,
             self._rp_vec, self._rp_amp, self._rp_free, self._rp_c, self._rp_V, self._rp_q, self._rp_W,

@@ -177,9 +177,13 @@ def _block_loop(n, c0, G, C, O, small):
     """The element loop of :func:`_beam_block` (``small`` a constant at each call)."""
     B = BLOCK
     for j in range(n):
-        r = _beam_element(G[0 * B + j], G[1 * B + j], G[2 * B + j], G[3 * B + j], G[4 * B + j], G[5 * B + j], G[6 * B + j], G[7 * B + j], G[8 * B + j], G[9 * B + j], G[10 * B + j],
-                          C[c0 + 0 * B + j], C[c0 + 1 * B + j], C[c0 + 2 * B + j], C[c0 + 3 * B + j], C[c0 + 4 * B + j], C[c0 + 5 * B + j], C[c0 + 6 * B + j], C[c0 + 7 * B + j], C[c0 + 8 * B + j], C[c0 + 9 * B + j], C[c0 + 10 * B + j], C[c0 + 11 * B + j], C[c0 + 12 * B + j], C[c0 + 13 * B + j], C[c0 + 14 * B + j], C[c0 + 15 * B + j], C[c0 + 16 * B + j], small)
-        O[0 * B + j] = r[0]
+        r = _beam_element(G[j], G[1 * B + j], G[2 * B + j], G[3 * B + j], G[4 * B + j], G[5 * B + j],
+                          G[6 * B + j], G[7 * B + j], G[8 * B + j], G[9 * B + j], G[10 * B + j], C[c0 + j],
+                          C[c0 + 1 * B + j], C[c0 + 2 * B + j], C[c0 + 3 * B + j], C[c0 + 4 * B + j],
+                          C[c0 + 5 * B + j], C[c0 + 6 * B + j], C[c0 + 7 * B + j], C[c0 + 8 * B + j],
+                          C[c0 + 9 * B + j], C[c0 + 10 * B + j], C[c0 + 11 * B + j], C[c0 + 12 * B + j],
+                          C[c0 + 13 * B + j], C[c0 + 14 * B + j], C[c0 + 15 * B + j], C[c0 + 16 * B + j], small)
+        O[j] = r[0]
         O[1 * B + j] = r[1]
         O[2 * B + j] = r[2]
         O[3 * B + j] = r[3]

@@ -117,7 +117,7 @@ def _compute_forces_par(t, x, q, el, C, fe, me, nloc, mloc, ue, ptr, idx, f, m, 
     _add_loads(t, f, m, ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, amp_val)
 
 @njit(cache=True, parallel=True)
-def _advance_nodes_par(dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot, fix, acc):
+def _advance_nodes_par(dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot, imass, ijrot, fix, acc):
     """Parallel version of :func:`_advance_nodes`."""
     n = x.shape[0]
     nch = 64
@@ -129,7 +129,8 @@ def _advance_nodes_par(dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, mass
         i0 = c * size
         i1 = min(n, i0 + size)
         if i0 < i1:
-            a, b, cc = _advance_range(i0, i1, dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot, fix)
+            a, b, cc = _advance_range(i0, i1, dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot,
+                                      imass, ijrot, fix)
             ke += a
             dd += b
             dtail += cc
@@ -139,16 +140,17 @@ def _advance_nodes_par(dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, mass
 
 
 @njit(cache=True)
-def _advance_nodes(dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot, fix, acc):
+def _advance_nodes(dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot, imass, ijrot, fix, acc):
     """Leap-frog update of the nodes not driven by reference points; energy increments into acc."""
-    ke, dd, dtail = _advance_range(0, x.shape[0], dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot, fix)
+    ke, dd, dtail = _advance_range(0, x.shape[0], dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot,
+                                   imass, ijrot, fix)
     acc[2] += dd
     acc[3] = dtail
     acc[4] = ke
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")
-def _advance_range(i0, i1, dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot, fix):
+def _advance_range(i0, i1, dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot, imass, ijrot, fix):
     c1 = 1.0 - 0.5 * damp * dtv
     c2 = 1.0 / (1.0 + 0.5 * damp * dtv)
     ke = 0.0
@@ -166,7 +168,7 @@ def _advance_range(i0, i1, dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, 
             for d in range(3):
                 v[i, d] = 0.0
         else:
-            im = dtv / mi
+            im = dtv * imass[i]
             k = 0.0
             s1 = 0.0
             s2 = 0.0
@@ -189,7 +191,7 @@ def _advance_range(i0, i1, dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, 
             for d in range(3):
                 w[i, d] = 0.0
         else:
-            ij = dtv / ji
+            ij = dtv * ijrot[i]
             k = 0.0
             s1 = 0.0
             s2 = 0.0
@@ -351,7 +353,8 @@ def _load_work(t, dtv, v, w, vprev, wprev, ld_node, ld_F, ld_M, ld_amp, amp_kind
 
 
 @njit(cache=True)
-def _run_steps_ser(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, mass, jrot, fix, vprev, wprev, f, m,
+def _run_steps_ser(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, mass, jrot, imass, ijrot, fix, vprev,
+                   wprev, f, m,
                el, C, fe, me, nloc, mloc, ue, ptr, idx, G, O,
                ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, amp_val,
                rp_ptr, rp_nodes, rp_r0, rp_c0, rp_vec, rp_amp, rp_free, rp_c, rp_V, rp_q, rp_W, rp_react,
@@ -370,7 +373,7 @@ def _run_steps_ser(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, mas
                         ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, amp_val)
         acc[1] = 0.0
         _save_load_velocities(ld_node, v, w, vprev, wprev)
-        _advance_nodes(dtv, dt, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot, fix, acc)
+        _advance_nodes(dtv, dt, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot, imass, ijrot, fix, acc)
         _advance_rps(t, dtv, dt, x, v, q, w, f, m, mass, jrot, rp_ptr, rp_nodes, rp_r0, rp_c0, rp_vec,
                      rp_amp, rp_free, rp_c, rp_V, rp_q, rp_W, rp_react, rp_pyoff, amp_kind, amp_T, amp_tr, acc)
         _load_work(t, dtv, v, w, vprev, wprev, ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr,
@@ -384,7 +387,8 @@ def _run_steps_ser(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, mas
 
 
 @njit(cache=True)
-def _run_steps_par(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, mass, jrot, fix, vprev, wprev, f, m,
+def _run_steps_par(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, mass, jrot, imass, ijrot, fix, vprev,
+                   wprev, f, m,
                el, C, fe, me, nloc, mloc, ue, ptr, idx, G, O,
                ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, amp_val,
                rp_ptr, rp_nodes, rp_r0, rp_c0, rp_vec, rp_amp, rp_free, rp_c, rp_V, rp_q, rp_W, rp_react,
@@ -403,7 +407,7 @@ def _run_steps_par(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, mas
                         ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, amp_val)
         acc[1] = 0.0
         _save_load_velocities(ld_node, v, w, vprev, wprev)
-        _advance_nodes_par(dtv, dt, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot, fix, acc)
+        _advance_nodes_par(dtv, dt, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot, imass, ijrot, fix, acc)
         _advance_rps(t, dtv, dt, x, v, q, w, f, m, mass, jrot, rp_ptr, rp_nodes, rp_r0, rp_c0, rp_vec,
                      rp_amp, rp_free, rp_c, rp_V, rp_q, rp_W, rp_react, rp_pyoff, amp_kind, amp_T, amp_tr, acc)
         _load_work(t, dtv, v, w, vprev, wprev, ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr,
@@ -417,7 +421,8 @@ def _run_steps_par(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, mas
 
 
 @njit(cache=True, parallel=True)
-def _run_steps_parts(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, mass, jrot, fix, vprev, wprev, f, m,
+def _run_steps_parts(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, mass, jrot, imass, ijrot, fix, vprev,
+                     wprev, f, m,
                      el, C, nloc, mloc, ue, ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, amp_val,
                      part_e, part_n, part_ld, acc, t_stop):
     """Independent parts over threads, each for all the steps (one thread barrier per call).
@@ -457,7 +462,8 @@ def _run_steps_parts(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, m
                        amp_val)
             a[1] = 0.0
             _save_load_velocities(ld_node[l0:l1], v, w, vprev, wprev)
-            kk, dd, dt_ = _advance_range(n0, n1, dtv, dt, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot, fix)
+            kk, dd, dt_ = _advance_range(n0, n1, dtv, dt, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot,
+                                         imass, ijrot, fix)
             a[2] += dd
             a[3] = dt_
             a[4] = kk
