@@ -16,9 +16,9 @@ from ct2fibre._shared.errors import InputError
 
 from . import bc as _bc
 from ._kernels import step as _k
-from ._kernels.beam import _beam_forces, _element_stress, _gather, _stable_dt
-from .elements import (element_stable_dt, lumped_inertia, node_element_csr, reference_frames,
-                       section_stiffness)
+from ._kernels.beam import BLOCK, _beam_forces, _element_stress, _gather, _stable_dt, element_constants
+from .elements import (element_stable_dt, independent_parts, lumped_inertia, node_element_csr,
+                       reference_frames, section_stiffness)
 from .system import BeamSystem
 
 __all__ = ["Simulation", "SolverInstability", "ForceProvider"]
@@ -80,10 +80,12 @@ class SolverInstability(RuntimeError):
 
 _TINY = 1e-300
 #: element count from which the kernels run in parallel threads (numba prange) by default.
-#: benchmarks/bench_solver.py on the shared 2-core machine (load ~12): parallel/serial speed-up
-#: 0.03 at 1e3, 0.14 at 1e4, 0.42 at 1e5, 0.99 at 1e6 elements (three thread barriers per step
-#: stall when the cores are oversubscribed), so serial is the default below 5e5 elements;
-#: pass ``parallel=True`` on a dedicated machine.
+#: Independent fibres (no shared node, no reference point, no force provider) run over the
+#: threads for whole blocks of steps (one barrier per ``check_every`` steps); otherwise three
+#: barriers per step. benchmarks/bench_solver.py on the shared 2-core machine at load ~9:
+#: parallel/serial 0.54 at 1e3, 0.56 at 1e4, 0.82 at 1e5, 0.62 at 1e6 elements (the cores were
+#: oversubscribed, so a speed-up could not show); hence serial below 5e5 elements until it is
+#: re-measured on idle cores. ``parallel=True`` forces the threads.
 PARALLEL_MIN_ELEMENTS = 500_000
 
 
@@ -189,6 +191,10 @@ class Simulation:
             self._ms_e = np.maximum(self._ms_e, need)
         self.target_dt_s = target_dt_s
         self.mass_kg, self.rotary_inertia_kgm2 = lumped_inertia(s, self._ms_e, self.rotary_inertia_scaling)
+        # reciprocals for the node update (inf where a node has no element, as dt / 0 before)
+        self._inv_mass = np.divide(1.0, self.mass_kg, out=np.full(s.n_nodes, np.inf), where=self.mass_kg > 0)
+        self._inv_jrot = np.divide(1.0, self.rotary_inertia_kgm2, out=np.full(s.n_nodes, np.inf),
+                                   where=self.rotary_inertia_kgm2 > 0)
         self.added_mass_pct = float(100.0 * (self.mass_kg.sum() - s.node_mass_kg.sum()) / s.node_mass_kg.sum())
 
         # geometry/stiffness arrays
@@ -196,6 +202,9 @@ class Simulation:
         self._L0 = np.ascontiguousarray(s.rest_length_m)
         self._lam0 = reference_frames(s.x0, s.elements)
         self._cg, self._ck = section_stiffness(s)
+        self._C = element_constants(self._lam0, self._cg, self._ck, self._L0)  # blocked SoA for the kernels
+        self._G = np.zeros(11 * BLOCK)  # scratch of the serial element kernel
+        self._O = np.zeros(16 * BLOCK)
         self._ptr, self._idx = node_element_csr(s.n_nodes, s.elements)
         N = s.n_nodes
         self._x = s.x0.copy()
@@ -219,6 +228,7 @@ class Simulation:
         for p in self.providers:
             p.prepare(s, self.mass_kg)
         self._python_steps = bool(self.providers) or self._has_python_amp
+        self._parts = self._setup_parts() if self._par and not self._python_steps and not self._rps else None
         # prescribed motion (a moving reference point): the quasi-static damping then acts on the
         # velocity relative to its low-pass filtered value; with loads only it is plain mass damping
         self._driven = any(not b.fixed for b in self._rps)
@@ -338,6 +348,19 @@ class Simulation:
         self._amp_val = np.zeros(len(amp_kind))
         self._has_python_amp = any(fn is not None for fn in self._amp_fns)
 
+    def _setup_parts(self):
+        """Independent parts (fibres sharing no node) for the parallel kernels: each thread runs
+        its parts for a whole block of steps, one thread barrier per block (None if < 2 parts)."""
+        import numba
+
+        part_e, part_n = independent_parts(self._el, self.system.n_nodes, 4 * numba.get_num_threads())
+        if len(part_e) < 3:
+            return None
+        order = np.argsort(self._ld_node, kind="stable")  # loads sorted by node, ranges per part
+        ld = (self._ld_node[order], self._ld_F[order], self._ld_M[order], self._ld_amp[order])
+        part_ld = np.searchsorted(ld[0], part_n).astype(np.int64)
+        return part_e, part_n, part_ld, ld
+
     # ------------------------------------------------------------------ time step
     def stable_dt(self) -> float:
         """Current stable step without safety factor: min over elements and providers [s]."""
@@ -384,8 +407,8 @@ class Simulation:
             sum(p.energies().values()) for p in self.providers)
 
     def _kernel_args_forces(self):
-        return (self._x, self._q, self._el, self._L0, self._lam0, self._cg, self._ck, self._fe, self._me,
-                self._nloc, self._mloc, self._ue, self._ptr, self._idx, self._f, self._m,
+        return (self._x, self._q, self._el, self._C, self._fe, self._me,
+                self._nloc, self._mloc, self._ue, self._ptr, self._idx, self._f, self._m, self._G, self._O,
                 self._ld_node, self._ld_F, self._ld_M, self._ld_amp, self._amp_kind, self._amp_T, self._amp_tr,
                 self._amp_val)
 
@@ -413,7 +436,7 @@ class Simulation:
         _k._save_load_velocities(self._ld_node, self._v, self._w, self._vprev, self._wprev)
         adv = _k._advance_nodes_par if self._par else _k._advance_nodes
         adv(dtv, dt, self._damping(), self._damp_alpha(), self._vref, self._wref, self._x, self._v, self._q, self._w, self._f, self._m,
-                          self.mass_kg, self.rotary_inertia_kgm2, self._fix, self._acc)
+            self.mass_kg, self.rotary_inertia_kgm2, self._inv_mass, self._inv_jrot, self._fix, self._acc)
         _k._advance_rps(t, dtv, dt, self._x, self._v, self._q, self._w, self._f, self._m, self.mass_kg,
                         self.rotary_inertia_kgm2, self._rp_ptr, self._rp_nodes, self._rp_r0, self._rp_c0,
                         self._rp_vec, self._rp_amp, self._rp_free, self._rp_c, self._rp_V, self._rp_q, self._rp_W,
@@ -456,12 +479,24 @@ class Simulation:
                 self._dtv_next = self.dt
                 k += 1
             return k
+        if self._parts is not None:
+            part_e, part_n, part_ld, ld = self._parts
+            ndone = _k._run_steps_parts(
+                n, self.t, self.dt, self._dtv_next, self._damping(), self._damp_alpha(), self._vref, self._wref,
+                self._x, self._v, self._q, self._w, self.mass_kg, self.rotary_inertia_kgm2, self._inv_mass,
+                self._inv_jrot, self._fix, self._vprev, self._wprev, self._f, self._m, self._el, self._C, self._nloc, self._mloc, self._ue, *ld,
+                self._amp_kind, self._amp_T, self._amp_tr, self._amp_val, part_e, part_n, part_ld, self._acc, t_stop)
+            self.t += ndone * self.dt
+            self.n_steps += ndone
+            if ndone:
+                self._dtv_next = self.dt
+            return ndone
         run = _k._run_steps_par if self._par else _k._run_steps_ser
         ndone = run(
             n, self.t, self.dt, self._dtv_next, self._damping(), self._damp_alpha(), self._vref, self._wref, self._x, self._v, self._q, self._w,
-            self.mass_kg, self.rotary_inertia_kgm2, self._fix, self._vprev, self._wprev, self._f, self._m,
-            self._el, self._L0, self._lam0, self._cg, self._ck, self._fe, self._me, self._nloc, self._mloc,
-            self._ue, self._ptr, self._idx, self._ld_node, self._ld_F, self._ld_M, self._ld_amp, self._amp_kind,
+            self.mass_kg, self.rotary_inertia_kgm2, self._inv_mass, self._inv_jrot, self._fix, self._vprev, self._wprev,
+            self._f, self._m, self._el, self._C, self._fe, self._me, self._nloc, self._mloc,
+            self._ue, self._ptr, self._idx, self._G, self._O, self._ld_node, self._ld_F, self._ld_M, self._ld_amp, self._amp_kind,
             self._amp_T, self._amp_tr, self._amp_val, self._rp_ptr, self._rp_nodes, self._rp_r0, self._rp_c0,
             self._rp_vec, self._rp_amp, self._rp_free, self._rp_c, self._rp_V, self._rp_q, self._rp_W,
             self._rp_react, self._rp_pyoff, self._acc, t_stop)
@@ -796,19 +831,23 @@ class Simulation:
         net = np.zeros(3)
         big = 0.0
         for b in self.bcs:
-            kind = self._bc_kind[id(b)][0]
+            kind, k = self._bc_kind[id(b)]
             if kind == "load":
                 F = b.value(self.t) * b.force_N.sum(0)
-            else:
-                F = self.reaction(b)[0]
+            elif kind == "rp":
+                F = self._rp_react[k, :3]
+            elif b.dofs == "rotation":
+                continue  # no force reaction
+            else:  # the force part of reaction() without its moment
+                F = -self._f[b.nodes].sum(0)
             net += F
-            big = max(big, float(np.linalg.norm(F)))
+            big = max(big, math.sqrt(float(F @ F)))
         ea_max = getattr(self, "_ea_max", None)
         if ea_max is None:
             ea_max = self._ea_max = float(self._cg[:, 2].max())
         if big <= 1e-12 * ea_max:  # no force to speak of (strain 1e-12)
             return 0.0, 0.0
-        return float(np.linalg.norm(net)), big
+        return math.sqrt(float(net @ net)), big
 
     def rp_displacement(self, bc) -> np.ndarray:
         """Current displacement of a ReferencePoint from its reference position, (3,) [m]."""
@@ -847,8 +886,8 @@ class Simulation:
         m = np.zeros_like(self._m)
         fe = np.zeros_like(self._fe)
         me = np.zeros_like(self._me)
-        _beam_forces(self._x, self._q, self._el, self._L0, self._lam0, self._cg, self._ck, fe, me,
-                     self._nloc.copy(), self._mloc.copy(), self._ue.copy())
+        _beam_forces(self._x, self._q, self._el, self._C, fe, me, self._nloc.copy(), self._mloc.copy(),
+                     self._ue.copy())
         _gather(self._ptr, self._idx, fe, me, f, m)
         return f, m
 

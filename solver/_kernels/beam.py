@@ -13,8 +13,14 @@ with the energy ``U = L0 / 2 (gamma . Cg gamma + kappa . Ck kappa)``, ``Cg = (kG
 ``Ck = (EI, EI, GJ)``. The nodal forces and moments are the exact derivatives of U (the
 variations of the midpoint frame and of ``phi`` use the SO(3) left Jacobian), so the
 explicit integration conserves energy to O(dt^2) and the energy balance is a real check.
-Cost: about 400 flops per element and step, O(E); parallel over elements (prange), the
-element end forces are gathered per node through a node-to-element CSR table (no atomics).
+Cost: about 450 flops per element and step, O(E). The element arithmetic runs SIMD over
+blocks of ``BLOCK`` elements: the end rotations and chords are gathered into a flat scratch
+block, :func:`_beam_block` computes the block branch-free (no trigonometric calls: the angle
+comes from a half-angle atan series, the SO(3) Jacobian coefficients from the half-angle
+quaternion; blocks of small relative rotations use the series alone), and the end forces are
+scattered to the nodes (serial) or written per element end and gathered per node through a
+node-to-element CSR table (parallel, no atomics). Element constants live in one blocked SoA
+table (:func:`element_constants`).
 """
 
 from __future__ import annotations
@@ -31,40 +37,246 @@ FASTMATH = {"contract", "arcp", "nsz", "reassoc"}
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
-def _jl_coeffs(t):
-    """alpha1 = (1 - cos t)/t^2, alpha2 = (t - sin t)/t^3 of the SO(3) left Jacobian."""
-    if t < 1e-3:
-        t2 = t * t
-        return 0.5 - t2 / 24.0 + t2 * t2 / 720.0, 1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0
-    return (1.0 - math.cos(t)) / (t * t), (t - math.sin(t)) / (t * t * t)
+def _jl_coeffs(t, c, s, small):
+    """alpha1 = (1 - cos t)/t^2, alpha2 = (t - sin t)/t^3 of the SO(3) left Jacobian.
+
+    ``c = cos t``, ``s = sin t`` are given (the half-angle quaternion of the element holds
+    them), so no trigonometric calls; 1 - cos t = s^2 / (1 + c) has no cancellation. Below
+    t = 0.05 the series (to t^8: truncation < 1e-21) avoids the cancellation in t - sin t;
+    ``small`` (a constant: the caller knows t < 0.05) keeps only the series.
+    """
+    t2 = t * t
+    if small or t < 0.05:
+        a1 = 0.5 - t2 * (1.0 / 24.0 - t2 * (1.0 / 720.0 - t2 * (1.0 / 40320.0 - t2 * (1.0 / 3628800.0))))
+        a2 = 1.0 / 6.0 - t2 * (1.0 / 120.0 - t2 * (1.0 / 5040.0 - t2 * (1.0 / 362880.0 - t2 * (1.0 / 39916800.0))))
+        return a1, a2
+    return s * s / ((1.0 + c) * t2), (t - s) / (t2 * t)
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
-def _jlinv_beta(t):
-    """beta = 1/t^2 - (1 + cos t)/(2 t sin t) of the inverse left Jacobian."""
-    if t < 1e-3:
-        t2 = t * t
-        return 1.0 / 12.0 + t2 / 720.0 + t2 * t2 / 30240.0
-    return 1.0 / (t * t) - (1.0 + math.cos(t)) / (2.0 * t * math.sin(t))
+def _jlinv_beta(th, ch, sh, small):
+    """beta = 1/th^2 - (1 + cos th)/(2 th sin th) of the inverse left Jacobian.
+
+    ``ch = cos(th/2)``, ``sh = sin(th/2)`` are given: (1 + cos th)/(2 th sin th) =
+    ch / (2 th sh), no trigonometric calls. Below th = 0.1 the series (to th^8: truncation
+    < 1e-20) avoids the cancellation; ``small`` (a constant: th < 0.1) keeps only the series.
+    """
+    t2 = th * th
+    if small or th < 0.1:
+        return 1.0 / 12.0 + t2 * (1.0 / 720.0 + t2 * (1.0 / 30240.0 + t2 * (1.0 / 1209600.0 + t2 * (1.0 / 47900160.0))))
+    return (1.0 / th - 0.5 * ch / sh) / th
 
 
-@njit(cache=True, parallel=True)
-def _beam_forces_par(x, q, el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue):
-    """Parallel version of :func:`_beam_forces` (chunks of elements over threads)."""
-    ne = el.shape[0]
-    nch = 64
-    size = (ne + nch - 1) // nch
-    for c in prange(nch):
-        e0 = c * size
-        e1 = min(ne, e0 + size)
-        if e0 < e1:
-            _beam_forces_range(e0, e1, x, q, el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue)
+#: rows of the element constant table of :func:`element_constants`
+EC_ROWS = 17
+#: elements per block of the serial kernel (its scratch arrays stay in the L1 cache)
+BLOCK = 128
 
 
 @njit(cache=True)
-def _beam_forces(x, q, el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue):
+def element_constants(lam0, cg, ck, L0):
+    """Element constants, flat, in blocks of ``BLOCK`` elements: block k holds 17 rows of BLOCK
+    values (lam0 row-major (9), Cg (3), Ck (3), L0, 1/L0), so that row i of element e is at
+    ``(e // BLOCK) * 17 * BLOCK + i * BLOCK + e % BLOCK`` (padding of the last block: 1.0)."""
+    E = L0.shape[0]
+    nb = (E + BLOCK - 1) // BLOCK
+    C = np.ones(nb * EC_ROWS * BLOCK)
+    for e in range(E):
+        c = (e // BLOCK) * EC_ROWS * BLOCK + e % BLOCK
+        for i in range(3):
+            for j in range(3):
+                C[c + (3 * i + j) * BLOCK] = lam0[e, i, j]
+            C[c + (9 + i) * BLOCK] = cg[e, i]
+            C[c + (12 + i) * BLOCK] = ck[e, i]
+        C[c + 15 * BLOCK] = L0[e]
+        C[c + 16 * BLOCK] = 1.0 / L0[e]
+    return C
+
+
+@njit(cache=True, parallel=True)
+def _beam_forces_par(x, q, el, C, fe, me, nloc, mloc, ue):
+    """Parallel version of :func:`_beam_forces` (the blocks of elements over threads)."""
+    nb = (el.shape[0] + BLOCK - 1) // BLOCK
+    nch = min(nb, 64)
+    size = (nb + nch - 1) // nch
+    for c in prange(nch):
+        G = np.empty(11 * BLOCK)
+        O = np.empty(16 * BLOCK)
+        for k in range(c * size, min(nb, (c + 1) * size)):
+            _beam_forces_block(k, x, q, el, C, fe, me, nloc, mloc, ue, G, O)
+
+
+@njit(cache=True)
+def _beam_forces(x, q, el, C, fe, me, nloc, mloc, ue):
     """Element end forces/moments (E, 2, 3), local resultants (E, 3) and energies (E,) (serial)."""
-    _beam_forces_range(0, el.shape[0], x, q, el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue)
+    G = np.empty(11 * BLOCK)
+    O = np.empty(16 * BLOCK)
+    for k in range((el.shape[0] + BLOCK - 1) // BLOCK):
+        _beam_forces_block(k, x, q, el, C, fe, me, nloc, mloc, ue, G, O)
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _gather_block(e0, n, x, q, el, G):
+    """End rotations and chords of elements e0..e0+n-1 into G (11 rows of BLOCK)."""
+    B = BLOCK
+    for j in range(n):
+        a = el[e0 + j, 0]
+        b = el[e0 + j, 1]
+        for d in range(4):
+            G[d * B + j] = q[a, d]
+            G[(4 + d) * B + j] = q[b, d]
+        for d in range(3):
+            G[(8 + d) * B + j] = x[b, d] - x[a, d]
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _beam_forces_block(k, x, q, el, C, fe, me, nloc, mloc, ue, G, O):
+    """Block k of elements into the end arrays fe, me (E, 2, 3) and nloc, mloc, ue."""
+    B = BLOCK
+    e0 = k * B
+    n = min(B, el.shape[0] - e0)
+    _gather_block(e0, n, x, q, el, G)
+    _beam_block(n, k * EC_ROWS * B, G, C, O)
+    for j in range(n):
+        e = e0 + j
+        for d in range(3):
+            fe[e, 0, d] = O[d * B + j]
+            fe[e, 1, d] = -O[d * B + j]
+            me[e, 0, d] = O[(3 + d) * B + j]
+            me[e, 1, d] = O[(6 + d) * B + j]
+            nloc[e, d] = O[(9 + d) * B + j]
+            mloc[e, d] = O[(12 + d) * B + j]
+        ue[e] = O[15 * B + j]
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _beam_block(n, c0, G, C, O):
+    """n elements (within one block of C) from the gathered node data G (11 rows of BLOCK) and
+    the element constants C[c0:] (17 rows BLOCK apart) into O (16 rows of BLOCK), all flat.
+
+    Three flat arrays, rows a compile-time BLOCK apart: the loops vectorise (SIMD over the
+    elements of the block). A block whose relative rotations are all below 0.1 rad (nearly
+    always) runs the small-angle version (series only: fewer divisions and square roots).
+    """
+    B = BLOCK
+    large = 0
+    for j in range(n):
+        rw = G[j] * G[4 * B + j] + G[B + j] * G[5 * B + j] + G[2 * B + j] * G[6 * B + j] + G[3 * B + j] * G[7 * B + j]
+        rx = G[j] * G[5 * B + j] - G[4 * B + j] * G[B + j] - (G[2 * B + j] * G[7 * B + j] - G[3 * B + j] * G[6 * B + j])
+        ry = G[j] * G[6 * B + j] - G[4 * B + j] * G[2 * B + j] - (G[3 * B + j] * G[5 * B + j] - G[B + j] * G[7 * B + j])
+        rz = G[j] * G[7 * B + j] - G[4 * B + j] * G[3 * B + j] - (G[B + j] * G[6 * B + j] - G[2 * B + j] * G[5 * B + j])
+        large += 1 if rx * rx + ry * ry + rz * rz > 0.0025 * rw * rw else 0
+    if large == 0:
+        _block_loop(n, c0, G, C, O, True)
+    else:
+        _block_loop(n, c0, G, C, O, False)
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
+def _block_loop(n, c0, G, C, O, small):
+    """The element loop of :func:`_beam_block` (``small`` a constant at each call)."""
+    B = BLOCK
+    for j in range(n):
+        r = _beam_element(G[j], G[1 * B + j], G[2 * B + j], G[3 * B + j], G[4 * B + j], G[5 * B + j],
+                          G[6 * B + j], G[7 * B + j], G[8 * B + j], G[9 * B + j], G[10 * B + j], C[c0 + j],
+                          C[c0 + 1 * B + j], C[c0 + 2 * B + j], C[c0 + 3 * B + j], C[c0 + 4 * B + j],
+                          C[c0 + 5 * B + j], C[c0 + 6 * B + j], C[c0 + 7 * B + j], C[c0 + 8 * B + j],
+                          C[c0 + 9 * B + j], C[c0 + 10 * B + j], C[c0 + 11 * B + j], C[c0 + 12 * B + j],
+                          C[c0 + 13 * B + j], C[c0 + 14 * B + j], C[c0 + 15 * B + j], C[c0 + 16 * B + j], small)
+        O[j] = r[0]
+        O[1 * B + j] = r[1]
+        O[2 * B + j] = r[2]
+        O[3 * B + j] = r[3]
+        O[4 * B + j] = r[4]
+        O[5 * B + j] = r[5]
+        O[6 * B + j] = r[6]
+        O[7 * B + j] = r[7]
+        O[8 * B + j] = r[8]
+        O[9 * B + j] = r[9]
+        O[10 * B + j] = r[10]
+        O[11 * B + j] = r[11]
+        O[12 * B + j] = r[12]
+        O[13 * B + j] = r[13]
+        O[14 * B + j] = r[14]
+        O[15 * B + j] = r[15]
+
+
+@njit(cache=True)
+def _beam_forces_add(x, q, el, C, nloc, mloc, ue, f, m, G, O):
+    """Serial: nodal forces and moments of all elements into f, m (N, 3) (overwritten)."""
+    _beam_forces_add_range(0, el.shape[0], 0, f.shape[0], x, q, el, C, nloc, mloc, ue, f, m, G, O)
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _beam_forces_add_range(e0, e1, n0, n1, x, q, el, C, nloc, mloc, ue, f, m, G, O):
+    """Forces and moments of elements e0..e1-1 into the nodes n0..n1-1 of f, m (overwritten there).
+
+    The elements must touch only those nodes. Pieces of at most ``BLOCK`` elements that do
+    not cross a block of C: gather the end rotations and chords into G (11 * BLOCK),
+    compute them with the vectorised :func:`_beam_block` into O (16 * BLOCK), then add the
+    end forces and moments to the nodes (no per-element end arrays, no node gather pass).
+    """
+    f[n0:n1] = 0.0
+    m[n0:n1] = 0.0
+    B = BLOCK
+    e = e0
+    while e < e1:
+        n = min(e1, (e // B + 1) * B) - e
+        _gather_block(e, n, x, q, el, G)
+        _beam_block(n, (e // B) * EC_ROWS * B + e % B, G, C, O)
+        _scatter_block(e, n, el, O, f, m, nloc, mloc, ue)
+        e += n
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _scatter_block(e0, n, el, O, f, m, nloc, mloc, ue):
+    """Add the end forces/moments of elements e0..e0+n-1 (O, 16 rows of BLOCK) to the nodes.
+
+    Along a chain (node a of an element = node b of the one before) the b-end share is carried
+    in registers to the next element instead of a store and reload of the same node.
+    """
+    B = BLOCK
+    pb = -1
+    cf0 = cf1 = cf2 = cm0 = cm1 = cm2 = 0.0
+    for j in range(n):
+        a = el[e0 + j, 0]
+        b = el[e0 + j, 1]
+        fa0, fa1, fa2 = O[j], O[B + j], O[2 * B + j]
+        ma0, ma1, ma2 = O[3 * B + j], O[4 * B + j], O[5 * B + j]
+        if a == pb:
+            fa0 += cf0
+            fa1 += cf1
+            fa2 += cf2
+            ma0 += cm0
+            ma1 += cm1
+            ma2 += cm2
+        elif pb >= 0:
+            f[pb, 0] += cf0
+            f[pb, 1] += cf1
+            f[pb, 2] += cf2
+            m[pb, 0] += cm0
+            m[pb, 1] += cm1
+            m[pb, 2] += cm2
+        f[a, 0] += fa0
+        f[a, 1] += fa1
+        f[a, 2] += fa2
+        m[a, 0] += ma0
+        m[a, 1] += ma1
+        m[a, 2] += ma2
+        cf0, cf1, cf2 = -O[j], -O[B + j], -O[2 * B + j]
+        cm0, cm1, cm2 = O[6 * B + j], O[7 * B + j], O[8 * B + j]
+        pb = b
+        for d in range(3):
+            nloc[e0 + j, d] = O[(9 + d) * B + j]
+            mloc[e0 + j, d] = O[(12 + d) * B + j]
+        ue[e0 + j] = O[15 * B + j]
+    if pb >= 0:
+        f[pb, 0] += cf0
+        f[pb, 1] += cf1
+        f[pb, 2] += cf2
+        m[pb, 0] += cm0
+        m[pb, 1] += cm1
+        m[pb, 2] += cm2
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
@@ -76,154 +288,146 @@ def _rotmat9(w, x, y, z):
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
-def _half_angle_factor(s, rw):
-    """th = 2 atan2(s, rw) and fac = th / s for rw >= 0 (fac = 2 / rw at s = 0).
+def _half_angle_factor(s, rw, small):
+    """fac = th / s with th = 2 atan2(s, rw) for s >= 0, rw >= 0 (fac = 2 / rw at s = 0).
 
-    Small angles (s < 0.01 rw) use the series of atan(z) / z to z^8 (truncation below
-    1e-17 relative, i.e. round-off), which avoids the atan2 call on nearly every element.
+    Branch-free, so that the element loop vectorises: three half-angle steps
+    tan(a/2) = t / (1 + sqrt(1 + t^2)) take tan(th/4) = s / (1 + rw) down to
+    t3 = tan(th/16) <= tan(pi/16), then atan(t3) / t3 by its series to t3^22 (truncation
+    below 1e-17; measured relative error <= 7e-16 over 0..pi). No singularity at s = 0:
+    th / s = 16 (atan(t3) / t3) / ((1 + rw)(1 + r1)(1 + r2)). ``small`` (a constant: the
+    caller knows s <= 0.05 rw) uses the series of atan(z) / z, z = s / rw, to z^16 instead
+    (truncation < 1e-24).
     """
-    if s < 0.01 * rw:
+    if small:
         ir = 1.0 / rw
         z = s * ir
-        z2 = z * z
-        fac = 2.0 * ir * (1.0 - z2 * (1.0 / 3.0 - z2 * (0.2 - z2 * (1.0 / 7.0 - z2 * (1.0 / 9.0)))))
-        return fac * s, fac
-    th = 2.0 * math.atan2(s, rw)
-    return th, th / s
+        z = z * z
+        return 2.0 * ir * (1.0 - z * (1.0 / 3.0 - z * (0.2 - z * (1.0 / 7.0 - z * (1.0 / 9.0 - z * (
+            1.0 / 11.0 - z * (1.0 / 13.0 - z * (1.0 / 15.0 - z * (1.0 / 17.0)))))))))
+    t1 = s / (1.0 + rw)
+    r1 = math.sqrt(1.0 + t1 * t1)
+    t2 = t1 / (1.0 + r1)
+    r2 = math.sqrt(1.0 + t2 * t2)
+    t3 = t2 / (1.0 + r2)
+    z = t3 * t3
+    p = 1.0 - z * (1.0 / 3.0 - z * (0.2 - z * (1.0 / 7.0 - z * (1.0 / 9.0 - z * (1.0 / 11.0 - z * (
+        1.0 / 13.0 - z * (1.0 / 15.0 - z * (1.0 / 17.0 - z * (1.0 / 19.0 - z * (1.0 / 21.0 - z * (1.0 / 23.0)))))))))))
+    return 16.0 * p / ((1.0 + rw) * (1.0 + r1) * (1.0 + r2))
 
 
-@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
-def _beam_forces_range(e0, e1, x, q, el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue):
-    """Element end forces/moments of elements e0..e1-1 (all intermediate matrices in scalars)."""
-    for e in range(e0, e1):
-        a = el[e, 0]
-        b = el[e, 1]
-        aw, ax, ay, az = q[a, 0], q[a, 1], q[a, 2], q[a, 3]
-        bw, bx, by, bz = q[b, 0], q[b, 1], q[b, 2], q[b, 3]
-        # relative rotation qr = conj(qa) * qb (in a's material coordinates)
-        rw = aw * bw + ax * bx + ay * by + az * bz
-        rx = aw * bx - bw * ax - (ay * bz - az * by)
-        ry = aw * by - bw * ay - (az * bx - ax * bz)
-        rz = aw * bz - bw * az - (ax * by - ay * bx)
-        if rw < 0.0:
-            rw, rx, ry, rz = -rw, -rx, -ry, -rz
-        s = math.sqrt(rx * rx + ry * ry + rz * rz)
-        th, fac = _half_angle_factor(s, rw)
-        px, py, pz = fac * rx, fac * ry, fac * rz  # phi
-        # half rotation sqrt(qr) = normalize(1 + qr), midpoint qm = qa * qh
-        hw = 1.0 + rw
-        hn = 1.0 / math.sqrt(hw * hw + s * s)
-        hw *= hn
-        hx, hy, hz = rx * hn, ry * hn, rz * hn
-        mw = aw * hw - (ax * hx + ay * hy + az * hz)
-        mx = aw * hx + hw * ax + (ay * hz - az * hy)
-        my = aw * hy + hw * ay + (az * hx - ax * hz)
-        mz = aw * hz + hw * az + (ax * hy - ay * hx)
-        r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotmat9(mw, mx, my, mz)
-        l00, l01, l02 = lam0[e, 0, 0], lam0[e, 0, 1], lam0[e, 0, 2]
-        l10, l11, l12 = lam0[e, 1, 0], lam0[e, 1, 1], lam0[e, 1, 2]
-        l20, l21, l22 = lam0[e, 2, 0], lam0[e, 2, 1], lam0[e, 2, 2]
-        # Lam = R lam0
-        L00 = r00 * l00 + r01 * l10 + r02 * l20
-        L01 = r00 * l01 + r01 * l11 + r02 * l21
-        L02 = r00 * l02 + r01 * l12 + r02 * l22
-        L10 = r10 * l00 + r11 * l10 + r12 * l20
-        L11 = r10 * l01 + r11 * l11 + r12 * l21
-        L12 = r10 * l02 + r11 * l12 + r12 * l22
-        L20 = r20 * l00 + r21 * l10 + r22 * l20
-        L21 = r20 * l01 + r21 * l11 + r22 * l21
-        L22 = r20 * l02 + r21 * l12 + r22 * l22
-        dx = x[b, 0] - x[a, 0]
-        dy = x[b, 1] - x[a, 1]
-        dz = x[b, 2] - x[a, 2]
-        Le = L0[e]
-        il = 1.0 / Le
-        g0 = (L00 * dx + L10 * dy + L20 * dz) * il
-        g1 = (L01 * dx + L11 * dy + L21 * dz) * il
-        g2 = (L02 * dx + L12 * dy + L22 * dz) * il - 1.0
-        k0 = (l00 * px + l10 * py + l20 * pz) * il
-        k1 = (l01 * px + l11 * py + l21 * pz) * il
-        k2 = (l02 * px + l12 * py + l22 * pz) * il
-        n0 = cg[e, 0] * g0
-        n1 = cg[e, 1] * g1
-        n2 = cg[e, 2] * g2
-        m0 = ck[e, 0] * k0
-        m1 = ck[e, 1] * k1
-        m2 = ck[e, 2] * k2
-        nloc[e, 0] = n0
-        nloc[e, 1] = n1
-        nloc[e, 2] = n2
-        mloc[e, 0] = m0
-        mloc[e, 1] = m1
-        mloc[e, 2] = m2
-        ue[e] = 0.5 * Le * (n0 * g0 + n1 * g1 + n2 * g2 + m0 * k0 + m1 * k1 + m2 * k2)
-        # spatial force N = Lam n
-        Nx = L00 * n0 + L01 * n1 + L02 * n2
-        Ny = L10 * n0 + L11 * n1 + L12 * n2
-        Nz = L20 * n0 + L21 * n1 + L22 * n2
-        fe[e, 0, 0] = Nx
-        fe[e, 0, 1] = Ny
-        fe[e, 0, 2] = Nz
-        fe[e, 1, 0] = -Nx
-        fe[e, 1, 1] = -Ny
-        fe[e, 1, 2] = -Nz
-        # g = N x d: derivative of U wrt the midpoint rotation
-        gx = Ny * dz - Nz * dy
-        gy = Nz * dx - Nx * dz
-        gz = Nx * dy - Ny * dx
-        a00, a01, a02, a10, a11, a12, a20, a21, a22 = _rotmat9(aw, ax, ay, az)
-        yx = a00 * gx + a10 * gy + a20 * gz
-        yy = a01 * gx + a11 * gy + a21 * gz
-        yz = a02 * gx + a12 * gy + a22 * gz
-        # y1 = J_l(phi/2)^T y = y - a1 (h x y) + a2 h x (h x y), h = phi / 2
-        c1, c2 = _jl_coeffs(0.5 * th)
-        hx2, hy2, hz2 = 0.5 * px, 0.5 * py, 0.5 * pz
-        cx = hy2 * yz - hz2 * yy
-        cy = hz2 * yx - hx2 * yz
-        cz = hx2 * yy - hy2 * yx
-        ccx = hy2 * cz - hz2 * cy
-        ccy = hz2 * cx - hx2 * cz
-        ccz = hx2 * cy - hy2 * cx
-        y1x = yx - c1 * cx + c2 * ccx
-        y1y = yy - c1 * cy + c2 * ccy
-        y1z = yz - c1 * cz + c2 * ccz
-        # the bending part z = lam0 mloc also needs J_l^{-T}(phi); then rotate by R_a
-        beta = _jlinv_beta(th)
-        zx = l00 * m0 + l01 * m1 + l02 * m2
-        zy = l10 * m0 + l11 * m1 + l12 * m2
-        zz = l20 * m0 + l21 * m1 + l22 * m2
-        # part 0: A^T g = 0.5 * R_a J^{-T} J_h^T R_a^T g
-        cx = py * y1z - pz * y1y
-        cy = pz * y1x - px * y1z
-        cz = px * y1y - py * y1x
-        ccx = py * cz - pz * cy
-        ccy = pz * cx - px * cz
-        ccz = px * cy - py * cx
-        vx = y1x + 0.5 * cx + beta * ccx
-        vy = y1y + 0.5 * cy + beta * ccy
-        vz = y1z + 0.5 * cz + beta * ccz
-        atx = 0.5 * (a00 * vx + a01 * vy + a02 * vz)
-        aty = 0.5 * (a10 * vx + a11 * vy + a12 * vz)
-        atz = 0.5 * (a20 * vx + a21 * vy + a22 * vz)
-        # part 1: R_a J^{-T}(phi) z
-        cx = py * zz - pz * zy
-        cy = pz * zx - px * zz
-        cz = px * zy - py * zx
-        ccx = py * cz - pz * cy
-        ccy = pz * cx - px * cz
-        ccz = px * cy - py * cx
-        vx = zx + 0.5 * cx + beta * ccx
-        vy = zy + 0.5 * cy + beta * ccy
-        vz = zz + 0.5 * cz + beta * ccz
-        sx = a00 * vx + a01 * vy + a02 * vz
-        sy = a10 * vx + a11 * vy + a12 * vz
-        sz = a20 * vx + a21 * vy + a22 * vz
-        me[e, 0, 0] = -(gx - atx) + sx
-        me[e, 0, 1] = -(gy - aty) + sy
-        me[e, 0, 2] = -(gz - atz) + sz
-        me[e, 1, 0] = -atx - sx
-        me[e, 1, 1] = -aty - sy
-        me[e, 1, 2] = -atz - sz
+@njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
+def _beam_element(aw, ax, ay, az, bw, bx, by, bz, dx, dy, dz, l00, l01, l02, l10, l11, l12, l20, l21, l22,
+                  cg0, cg1, cg2, ck0, ck1, ck2, Le, il, small):
+    """One element from scalars: end rotations qa, qb, chord d = x_b - x_a, reference frame
+    lam0 (row-major), stiffnesses Cg, Ck, L0 and 1 / L0.
+
+    Returns 16 scalars: the force on node a (node b gets its negative), the moment on a, the
+    moment on b, the local resultants n and m, and the element energy. Branch-free (the small
+    angle series are selects), so a loop over elements vectorises. ``small`` (a constant
+    True when the relative rotation is below 0.1 rad: s <= 0.05 rw) keeps only the series.
+    """
+    # relative rotation qr = conj(qa) * qb (in a's material coordinates)
+    rw = aw * bw + ax * bx + ay * by + az * bz
+    rx = aw * bx - bw * ax - (ay * bz - az * by)
+    ry = aw * by - bw * ay - (az * bx - ax * bz)
+    rz = aw * bz - bw * az - (ax * by - ay * bx)
+    sg = 1.0 if rw >= 0.0 else -1.0  # the shorter of q and -q
+    rw, rx, ry, rz = sg * rw, sg * rx, sg * ry, sg * rz
+    s = math.sqrt(rx * rx + ry * ry + rz * rz)
+    fac = _half_angle_factor(s, rw, small)
+    th = fac * s
+    px, py, pz = fac * rx, fac * ry, fac * rz  # phi
+    # half rotation sqrt(qr) = normalize(1 + qr), midpoint qm = qa * qh
+    hw = 1.0 + rw
+    hn = 1.0 / math.sqrt(hw * hw + s * s)
+    hw *= hn
+    hx, hy, hz = rx * hn, ry * hn, rz * hn
+    mw = aw * hw - (ax * hx + ay * hy + az * hz)
+    mx = aw * hx + hw * ax + (ay * hz - az * hy)
+    my = aw * hy + hw * ay + (az * hx - ax * hz)
+    mz = aw * hz + hw * az + (ax * hy - ay * hx)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotmat9(mw, mx, my, mz)
+    # Lam = R lam0
+    L00 = r00 * l00 + r01 * l10 + r02 * l20
+    L01 = r00 * l01 + r01 * l11 + r02 * l21
+    L02 = r00 * l02 + r01 * l12 + r02 * l22
+    L10 = r10 * l00 + r11 * l10 + r12 * l20
+    L11 = r10 * l01 + r11 * l11 + r12 * l21
+    L12 = r10 * l02 + r11 * l12 + r12 * l22
+    L20 = r20 * l00 + r21 * l10 + r22 * l20
+    L21 = r20 * l01 + r21 * l11 + r22 * l21
+    L22 = r20 * l02 + r21 * l12 + r22 * l22
+    g0 = (L00 * dx + L10 * dy + L20 * dz) * il
+    g1 = (L01 * dx + L11 * dy + L21 * dz) * il
+    g2 = (L02 * dx + L12 * dy + L22 * dz) * il - 1.0
+    k0 = (l00 * px + l10 * py + l20 * pz) * il
+    k1 = (l01 * px + l11 * py + l21 * pz) * il
+    k2 = (l02 * px + l12 * py + l22 * pz) * il
+    n0 = cg0 * g0
+    n1 = cg1 * g1
+    n2 = cg2 * g2
+    m0 = ck0 * k0
+    m1 = ck1 * k1
+    m2 = ck2 * k2
+    u = 0.5 * Le * (n0 * g0 + n1 * g1 + n2 * g2 + m0 * k0 + m1 * k1 + m2 * k2)
+    # spatial force N = Lam n
+    Nx = L00 * n0 + L01 * n1 + L02 * n2
+    Ny = L10 * n0 + L11 * n1 + L12 * n2
+    Nz = L20 * n0 + L21 * n1 + L22 * n2
+    # g = N x d: derivative of U wrt the midpoint rotation
+    gx = Ny * dz - Nz * dy
+    gy = Nz * dx - Nx * dz
+    gz = Nx * dy - Ny * dx
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = _rotmat9(aw, ax, ay, az)
+    yx = a00 * gx + a10 * gy + a20 * gz
+    yy = a01 * gx + a11 * gy + a21 * gz
+    yz = a02 * gx + a12 * gy + a22 * gz
+    # y1 = J_l(phi/2)^T y = y - a1 (h x y) + a2 h x (h x y), h = phi / 2
+    c1, c2 = _jl_coeffs(0.5 * th, rw, s, small)  # (rw, s) = (cos, sin) of th / 2
+    hx2, hy2, hz2 = 0.5 * px, 0.5 * py, 0.5 * pz
+    cx = hy2 * yz - hz2 * yy
+    cy = hz2 * yx - hx2 * yz
+    cz = hx2 * yy - hy2 * yx
+    ccx = hy2 * cz - hz2 * cy
+    ccy = hz2 * cx - hx2 * cz
+    ccz = hx2 * cy - hy2 * cx
+    y1x = yx - c1 * cx + c2 * ccx
+    y1y = yy - c1 * cy + c2 * ccy
+    y1z = yz - c1 * cz + c2 * ccz
+    # the bending part z = lam0 mloc also needs J_l^{-T}(phi); then rotate by R_a
+    beta = _jlinv_beta(th, rw, s, small)
+    zx = l00 * m0 + l01 * m1 + l02 * m2
+    zy = l10 * m0 + l11 * m1 + l12 * m2
+    zz = l20 * m0 + l21 * m1 + l22 * m2
+    # part 0: A^T g = 0.5 * R_a J^{-T} J_h^T R_a^T g
+    cx = py * y1z - pz * y1y
+    cy = pz * y1x - px * y1z
+    cz = px * y1y - py * y1x
+    ccx = py * cz - pz * cy
+    ccy = pz * cx - px * cz
+    ccz = px * cy - py * cx
+    vx = y1x + 0.5 * cx + beta * ccx
+    vy = y1y + 0.5 * cy + beta * ccy
+    vz = y1z + 0.5 * cz + beta * ccz
+    atx = 0.5 * (a00 * vx + a01 * vy + a02 * vz)
+    aty = 0.5 * (a10 * vx + a11 * vy + a12 * vz)
+    atz = 0.5 * (a20 * vx + a21 * vy + a22 * vz)
+    # part 1: R_a J^{-T}(phi) z
+    cx = py * zz - pz * zy
+    cy = pz * zx - px * zz
+    cz = px * zy - py * zx
+    ccx = py * cz - pz * cy
+    ccy = pz * cx - px * cz
+    ccz = px * cy - py * cx
+    vx = zx + 0.5 * cx + beta * ccx
+    vy = zy + 0.5 * cy + beta * ccy
+    vz = zz + 0.5 * cz + beta * ccz
+    sx = a00 * vx + a01 * vy + a02 * vz
+    sy = a10 * vx + a11 * vy + a12 * vz
+    sz = a20 * vx + a21 * vy + a22 * vz
+    return (Nx, Ny, Nz, atx - gx + sx, aty - gy + sy, atz - gz + sz, -atx - sx, -aty - sy, -atz - sz,
+            n0, n1, n2, m0, m1, m2, u)
 
 
 @njit(cache=True, parallel=True)
