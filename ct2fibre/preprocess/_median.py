@@ -114,15 +114,26 @@ def map_slices(func, volume: np.ndarray, out: np.ndarray, threads: int) -> np.nd
     return out
 
 
-def for_slice_runs(run, nz: int, threads: int) -> None:
-    """Call ``run(range)`` on ``threads`` contiguous runs of ``range(nz)`` in parallel."""
+def for_slice_runs(run, nz: int, threads: int, *, chunk: int | None = None) -> None:
+    """Call ``run(range)`` on runs of ``range(nz)`` in ``threads`` parallel threads.
+
+    ``chunk`` None: ``threads`` equal contiguous runs, one per thread. With
+    ``chunk``: runs of ``chunk`` slices that the threads take in turn as they
+    finish (balances the load when another process takes one of the cores).
+    Every slice is done once either way, so the results do not depend on it.
+    """
     n = max(1, min(int(threads), nz))
     if n <= 1:
         run(range(nz))
         return
-    bounds = np.linspace(0, nz, n + 1).round().astype(int)
+    if chunk is None:
+        bounds = np.linspace(0, nz, n + 1).round().astype(int)
+        runs = [range(bounds[i], bounds[i + 1]) for i in range(n)]
+    else:
+        c = max(1, int(chunk))
+        runs = [range(a, min(a + c, nz)) for a in range(0, nz, c)]
     with ThreadPoolExecutor(max_workers=n) as ex:
-        list(ex.map(run, [range(bounds[i], bounds[i + 1]) for i in range(n)]))
+        list(ex.map(run, runs))
 
 
 def median(

@@ -19,7 +19,7 @@ import numpy as np
 from .._shared.errors import InputError
 from .._shared.validation import check_volume
 from ._median import _check_size, _MODES, default_threads, for_slice_runs, median, median_slice, median_tall, tall_ok
-from ._threshold import apply_threshold, grey_histogram, otsu_from_histogram, sample_indices
+from ._threshold import apply_threshold, fused_ok, grey_histogram, median_threshold, otsu_from_histogram, sample_indices
 from ._watershed import _check_h, _watershed_into, separate_fibres, watershed_slice
 
 __all__ = [
@@ -151,7 +151,8 @@ def _process_block(block, halo_lo, halo_hi, k, mode, thr, watershed, h, want_lab
     return mask, (labels if want_labels else None)
 
 
-_CHUNK = 64  # slices per fused median -> threshold step (one OpenCV call each; measured: 8 was slower)
+_CHUNK = 64  # slices per OpenCV median call (one call per slice costs more than a 3x3 median; measured: 8 was slower)
+_WS_CHUNK = 8  # slices per task with the watershed (~20 ms of work: load balance between threads)
 
 
 def _median_chunk(src, k, dst):
@@ -164,39 +165,45 @@ def _median_chunk(src, k, dst):
 
 
 def _process_slices(block, k, thr, watershed, h, want_labels, threads):
-    """Per-slice median -> threshold (-> watershed), each thread on a run of slices.
+    """Per-slice median -> threshold (-> watershed), the threads taking runs of slices.
 
-    Each thread filters chunks of a few slices with one OpenCV call
-    (:func:`._median.median_tall`) and thresholds them while they are in
-    cache; with the watershed, each thresholded slice is labelled straight
-    into the output. The result is identical to the unfused steps.
+    Integer stacks go through the fused median-threshold kernel
+    (:func:`._threshold.median_threshold`, one pass, no filtered copy); other
+    dtypes through an OpenCV median of a few slices at a time
+    (:func:`._median.median_tall`) thresholded while in cache. With the
+    watershed each thresholded slice is labelled in the same thread and its
+    separating lines cut from the mask, so the median of some slices runs
+    while others are flooded and no pass over the whole stack remains. The
+    result is identical to the unfused steps and to ``threads=1``.
     """
     nthr = default_threads() if threads is None else max(1, int(threads))
     src = np.ascontiguousarray(block)
     nz = src.shape[0]
     mask = np.empty(src.shape, np.uint8)
-    labels = np.empty(src.shape, np.int32) if watershed else None
+    labels = np.empty(src.shape, np.int32) if watershed and want_labels else None
+    fused = k > 1 and fused_ok(src.dtype, k)
+    step = _WS_CHUNK if watershed else _CHUNK
 
     def run(ix):
         if not len(ix):
             return
-        tmp = np.empty((min(_CHUNK, len(ix)),) + src.shape[1:], src.dtype)
-        for a in range(ix.start, ix.stop, _CHUNK):
-            b = min(a + _CHUNK, ix.stop)
-            f = tmp[: b - a]
-            if k > 1:
-                _median_chunk(src[a:b], k, f)
+        tmp = None if fused or k == 1 else np.empty((min(step, len(ix)),) + src.shape[1:], src.dtype)
+        for a in range(ix.start, ix.stop, step):
+            b = min(a + step, ix.stop)
+            if fused:
+                median_threshold(src[a:b], k, thr, mask[a:b])
             else:
-                f[...] = src[a:b]
-            apply_threshold(f, thr, out=mask[a:b])
+                f = src[a:b] if k == 1 else tmp[: b - a]
+                if k > 1:
+                    _median_chunk(src[a:b], k, f)
+                apply_threshold(f, thr, out=mask[a:b])
             if watershed:
                 for i in range(a, b):
-                    _watershed_into(mask[i], h, labels[i])
+                    _watershed_into(mask[i], h, None if labels is None else labels[i], cut_lines=True)
 
-    for_slice_runs(run, nz, nthr)
-    if not watershed:
-        return mask.view(np.bool_), None
-    return labels > 0, (labels if want_labels else None)
+    # with the watershed, runs of _WS_CHUNK slices are handed out as threads finish
+    for_slice_runs(run, nz, nthr, chunk=_WS_CHUNK if watershed else None)
+    return mask.view(np.bool_), labels
 
 
 def _process_filtered(filt, thr, watershed, h, want_labels, threads):
@@ -269,9 +276,11 @@ def preprocess(
     vol = check_volume(volume)
     _check_grey(vol.dtype)
     k, mode, h = _check_opts(median_size, median_mode, h_px, watershed)
-    if threshold is None or (isinstance(threshold, str) and threshold.lower() == "otsu"):
-        # the whole stack is filtered anyway: take the Otsu sample from it
-        # (the same slices and values compute_threshold would filter again)
+    if mode == "3d" and k > 1 and (threshold is None or (isinstance(threshold, str) and threshold.lower() == "otsu")):
+        # the slow 3-D median is needed for the whole stack anyway: take the
+        # Otsu sample from it (the same slices and values compute_threshold
+        # would filter again). Per slice, the sample's median is cheap and the
+        # fused median-threshold pass then needs no filtered copy of the stack.
         sample_indices(vol.shape[0], threshold_sample)  # validates the sample size
         filt = median(vol, k, mode=mode, threads=threads)
         thr = _otsu_of_sample(filt, threshold_sample)

@@ -8,13 +8,23 @@ data (one bin per grey value) and 1024 bins over the sampled range for float.
 from __future__ import annotations
 
 import logging
+import threading
 
 import cv2
 import numpy as np
 
 from .._shared.errors import InputError
+from ._kernels_threshold import _median_threshold_slices
 
-__all__ = ["grey_histogram", "otsu_from_histogram", "otsu_threshold", "sample_indices", "apply_threshold"]
+__all__ = [
+    "grey_histogram",
+    "otsu_from_histogram",
+    "otsu_threshold",
+    "sample_indices",
+    "apply_threshold",
+    "median_threshold",
+    "fused_ok",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -128,3 +138,39 @@ def apply_threshold(img: np.ndarray, value: float, out: np.ndarray | None = None
             return out
     res = np.greater(a, value, out=None if out is None else out.view(np.bool_))
     return res.view(np.uint8) if out is None else out
+
+
+def fused_ok(dtype, size: int) -> bool:
+    """Whether :func:`median_threshold` applies: integer grey values and ``size**2 <= 255``."""
+    dt = np.dtype(dtype)
+    return np.issubdtype(dt, np.integer) and 1 < size and size * size <= 255
+
+
+_fused_scratch = threading.local()
+
+
+def median_threshold(src: np.ndarray, size: int, value: float, out: np.ndarray) -> np.ndarray:
+    """Per-slice ``median(src, size) > value`` as uint8 0/1 into ``out``, in one pass.
+
+    Exactly :func:`apply_threshold` of the per-slice median (edges
+    replicated): the median of a window exceeds ``value`` iff a majority
+    of its values do (see :mod:`._kernels_threshold`). Needs
+    :func:`fused_ok`; ``src`` (n, Y, X) C-contiguous, ``out`` uint8 of the
+    same shape. Releases the GIL (threads may call it on different slices).
+    """
+    info = np.iinfo(src.dtype)
+    v = float(value)
+    if not v >= info.min:  # every value is above (NaN: none is, like numpy's ``>``)
+        out[...] = 0 if np.isnan(v) else 1
+        return out
+    if v >= info.max:
+        out[...] = 0
+        return out
+    thr = src.dtype.type(np.floor(v))  # x > v  <=>  x > floor(v) for integers
+    ny, nx = src.shape[1:]
+    w = getattr(_fused_scratch, "w", None)
+    if w is None or w[0].shape != (ny, nx) or w[1].size != nx + size - 1:
+        w = (np.empty((ny, nx), np.uint8), np.empty(nx + size - 1, np.uint8))
+        _fused_scratch.w = w
+    _median_threshold_slices(src, thr, int(size), w[0], w[1], out)
+    return out

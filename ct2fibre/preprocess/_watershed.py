@@ -91,9 +91,15 @@ def watershed_slice(mask: np.ndarray, *, h_px: float = 0.5) -> np.ndarray:
     return _watershed_into(m, h, out)
 
 
-def _watershed_into(m: np.ndarray, h: float, out: np.ndarray) -> np.ndarray:
-    """:func:`watershed_slice` of a validated 2-D mask written into ``out`` (int32, same shape)."""
-    out[...] = 0
+def _watershed_into(m: np.ndarray, h: float, out: np.ndarray | None, *, cut_lines: bool = False) -> np.ndarray | None:
+    """:func:`watershed_slice` of a validated 2-D mask written into ``out`` (int32, same shape).
+
+    ``out`` None: labels are not kept. ``cut_lines``: also set the separating
+    lines of ``m`` (uint8 0/1, the caller's own array) to 0, so ``m`` becomes
+    ``labels > 0`` without a pass over a labels array.
+    """
+    if out is not None:
+        out[...] = 0
     # work on the bounding box of the fibres only (the yarn fills ~half a slice)
     u8 = m.view(np.uint8) if m.dtype in (np.bool_, np.int8, np.uint8) else (m != 0).view(np.uint8)
     x0, y0, w, hh = cv2.boundingRect(u8)
@@ -104,7 +110,11 @@ def _watershed_into(m: np.ndarray, h: float, out: np.ndarray) -> np.ndarray:
     dist = cv2.distanceTransform(pad, cv2.DIST_L2, cv2.DIST_MASK_5)
     labels = np.empty(pad.shape, np.int32)
     _flood_hmaxima(dist, h, _LEVELS_PER_PX, labels, *_work(labels.size))
-    out[y0 : y0 + hh, x0 : x0 + w] = labels[1:-1, 1:-1]
+    core = labels[1:-1, 1:-1]
+    if out is not None:
+        out[y0 : y0 + hh, x0 : x0 + w] = core
+    if cut_lines:
+        np.greater(core, 0, out=m[y0 : y0 + hh, x0 : x0 + w].view(np.bool_))
     return out
 
 

@@ -249,3 +249,36 @@ def test_fused_median_threshold_watershed_equals_separate_steps():
         assert np.array_equal(r.mask, labels > 0)
         r2 = preprocess(v, threshold=127.0, watershed=False, threads=threads)
         assert np.array_equal(r2.mask, mask.astype(bool))
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.int16])
+@pytest.mark.parametrize("size", [3, 5, 7])
+def test_fused_median_threshold_equals_median_then_threshold(dtype, size):
+    """The majority-filter kernel is exactly (per-slice median > T), edges replicated, any T."""
+    from ct2fibre.preprocess._threshold import median_threshold
+
+    rng = np.random.default_rng(size)
+    info = np.iinfo(dtype)
+    for shape in [(3, 23, 17), (2, 1, 9), (2, 6, 1), (1, 2, 2)]:
+        v = rng.integers(max(info.min, -300), min(info.max, 3000), shape, endpoint=True).astype(dtype)
+        ref_med = ndi.median_filter(v, size=(1, size, size), mode="nearest")
+        for thr in [float(np.median(v)) + 0.5, float(np.median(v)), info.min - 1.0, info.max + 0.0, np.nan]:
+            out = np.full(shape, 7, np.uint8)
+            median_threshold(v, size, thr, out)
+            np.testing.assert_array_equal(out, (ref_med > thr).astype(np.uint8), err_msg=f"{shape} T={thr}")
+
+
+def test_parallel_preprocess_is_voxel_identical_to_serial():
+    """2 threads (dynamic runs of slices, median overlapping the watershed) == 1 thread, Otsu included."""
+    y = synth_yarn(37, 64, 64, n_fibres=30, fibre_radius_px=4.0, noise=15.0, seed=5)
+    ref = preprocess(y.volume, labels=True, threads=1)
+    assert ref.labels.max() >= 20
+    for th in (2, 3):
+        r = preprocess(y.volume, labels=True, threads=th)
+        assert r.threshold == ref.threshold
+        np.testing.assert_array_equal(r.labels, ref.labels)
+        np.testing.assert_array_equal(r.mask, ref.mask)
+        np.testing.assert_array_equal(preprocess(y.volume, threads=th).mask, ref.mask)
+    # and the unfused steps give the same voxels
+    m = median(y.volume, 3, threads=1) > ref.threshold
+    np.testing.assert_array_equal(separate_fibres(m, threads=1), ref.labels)
