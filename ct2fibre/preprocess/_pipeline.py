@@ -106,30 +106,42 @@ def compute_threshold(
     dtype = np.dtype(volume.dtype)
     floating = np.issubdtype(dtype, np.floating)
     chunks = []
-    # read runs of consecutive sampled slices together (all slices: one slab at a time)
-    runs = np.split(idx, np.flatnonzero(np.diff(idx) != 1) + 1)
-    for run in runs:
-        for a in range(int(run[0]), int(run[-1]) + 1, 64):
-            b = min(a + 64, int(run[-1]) + 1)
-            lo, hi = max(0, a - halo), min(nz, b + halo)
-            block = np.asarray(volume[lo:hi])
-            filt = median(block, k, mode=mode, threads=threads)[a - lo : a - lo + (b - a)]
-            if floating:
-                chunks.append(filt.copy())
-                continue
-            c, x = grey_histogram(filt)
-            if hist is None:
-                hist, centres = c, x
-            else:
-                if c.size != hist.size or x[0] != centres[0]:  # generic integers: align ranges
-                    lo_v = min(x[0], centres[0])
-                    hi_v = max(x[-1], centres[-1])
-                    new = np.zeros(int(hi_v - lo_v) + 1, np.int64)
-                    new[int(centres[0] - lo_v) : int(centres[0] - lo_v) + hist.size] += hist
-                    new[int(x[0] - lo_v) : int(x[0] - lo_v) + c.size] += c
-                    hist, centres = new, np.arange(lo_v, hi_v + 1, dtype=np.float64)
+
+    def filtered_blocks():
+        if halo == 0:
+            # slices are filtered independently: gather the sampled slices, one median call per 64
+            for a in range(0, idx.size, 64):
+                sel = idx[a : a + 64]
+                if isinstance(volume, np.ndarray):
+                    block = volume[sel]
                 else:
-                    hist += c
+                    block = np.stack([np.asarray(volume[int(i)]) for i in sel])
+                yield median(block, k, mode=mode, threads=threads)
+            return
+        # 3-D: runs of consecutive sampled slices with their halo
+        for run in np.split(idx, np.flatnonzero(np.diff(idx) != 1) + 1):
+            for a in range(int(run[0]), int(run[-1]) + 1, 64):
+                b = min(a + 64, int(run[-1]) + 1)
+                lo, hi = max(0, a - halo), min(nz, b + halo)
+                yield median(np.asarray(volume[lo:hi]), k, mode=mode, threads=threads)[a - lo : a - lo + (b - a)]
+
+    for filt in filtered_blocks():
+        if floating:
+            chunks.append(filt.copy())
+            continue
+        c, x = grey_histogram(filt)
+        if hist is None:
+            hist, centres = c, x
+        else:
+            if c.size != hist.size or x[0] != centres[0]:  # generic integers: align ranges
+                lo_v = min(x[0], centres[0])
+                hi_v = max(x[-1], centres[-1])
+                new = np.zeros(int(hi_v - lo_v) + 1, np.int64)
+                new[int(centres[0] - lo_v) : int(centres[0] - lo_v) + hist.size] += hist
+                new[int(x[0] - lo_v) : int(x[0] - lo_v) + c.size] += c
+                hist, centres = new, np.arange(lo_v, hi_v + 1, dtype=np.float64)
+            else:
+                hist += c
     if floating:
         hist, centres = grey_histogram(np.concatenate(chunks))
     return otsu_from_histogram(hist, centres)
