@@ -6,6 +6,7 @@ Run from the repository root::
     nice python benchmarks/bench_imaging.py --part throughput --slices 48 --threads 2
     nice python benchmarks/bench_imaging.py --part stitch
     nice python benchmarks/bench_imaging.py --part separation      # on ct2fibre.phantom tiny
+    nice python benchmarks/bench_imaging.py --part centreline      # ring-spun crop + tiny, both truths
     nice python benchmarks/bench_imaging.py --part scale --cap-mb 200
 
 Prints Markdown tables. The study-like stack: 10 um fibres at 0.81 um voxels
@@ -225,6 +226,40 @@ def part_phantom_separation(args):
            for n, s in rows], ["preprocess", "sections", "one label", "merged", "split", "missed"])
 
 
+def part_centreline(args):
+    """Centre error of yarn_centreline against both truths of ct2fibre.phantom (yarn_true.csv columns)."""
+    from ct2fibre.centreline import yarn_centreline
+    from ct2fibre.phantom import make_phantom
+
+    rows = []
+    for preset, nz in (("ring-spun", args.centreline_slices), ("tiny", None)):
+        t0 = time.perf_counter()
+        ph = make_phantom(preset, seed=0, **({} if nz is None else {"n_slices": nz}))
+        t_make = time.perf_counter() - t0
+        vs, t = ph.voxel_um, ph.yarn
+        a = t.attrs
+        cx, cy = a["fibre_area_centroid_x_um"], a["fibre_area_centroid_y_um"]
+
+        def rms(x, y, tx, ty):
+            return float(np.sqrt(np.nanmean((x - tx) ** 2 + (y - ty) ** 2)) / vs)
+
+        name = f"{preset} {ph.shape[0]} x {ph.shape[1]} x {ph.shape[2]}, {int(np.median(a['n_fibres']))} fibres/slice"
+        rows.append([name, "truth fibre-area centroid itself", "", f"{rms(cx, cy, t.x_um, t.y_um):.2f}",
+                     f"{rms(a['fibre_centroid_x_um'], a['fibre_centroid_y_um'], t.x_um, t.y_um):.2f}", f"(made in {t_make:.1f} s)"])
+        for trim, smooth in ((1.5, None), (0.0, None), (1.5, 25.0)):
+            t0 = time.perf_counter()
+            y = yarn_centreline(ph.volume, voxel_um=vs, trim=trim, smooth_um=smooth, threads=args.threads)
+            dt = time.perf_counter() - t0
+            rows.append([name, f"yarn_centreline trim {trim}, smooth {smooth or 'off'}" + (" um" if smooth else ""),
+                         f"{rms(y.x_um, y.y_um, cx, cy):.2f}", f"{rms(y.x_um, y.y_um, t.x_um, t.y_um):.2f}",
+                         f"{rms(y.x_um, y.y_um, a['fibre_centroid_x_um'], a['fibre_centroid_y_um']):.2f}", f"{dt:.2f}"])
+    print("## Centreline: RMS centre error (voxels) against the two truths of yarn_true.csv\n")
+    print("Target < 1 voxel against the fibre-area centroid (fibre_area_centroid_*: what a centre of mass "
+          "measures); the design axis (x_um, y_um = design_axis_*) is the packing disc's centre.\n")
+    table(rows, ["phantom", "estimate", "vs fibre-area centroid", "vs design axis", "vs mean of fibre centres",
+                 "time s"])
+
+
 def part_stitch(args):
     from ct2fibre.stitch import stitch
 
@@ -378,7 +413,8 @@ def part_scale(args):
 
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--part", choices=("throughput", "separation", "stitch", "scale", "all"), default="all")
+    p.add_argument("--part", choices=("throughput", "separation", "centreline", "stitch", "scale", "all"), default="all")
+    p.add_argument("--centreline-slices", type=int, default=120, help="slices of the ring-spun crop")
     p.add_argument("--slices", type=int, default=160)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--repeat", type=int, default=3)
@@ -396,6 +432,8 @@ def main():
         part_throughput(a)
     if a.part in ("separation", "all"):
         part_phantom_separation(a)
+    if a.part in ("centreline", "all"):
+        part_centreline(a)
     if a.part in ("stitch", "all"):
         part_stitch(a)
     if a.part in ("scale", "all"):

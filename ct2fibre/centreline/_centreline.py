@@ -15,6 +15,25 @@ Definitions (per z-slice, pixel units, then scaled by the voxel size):
   area; ``radius="area"`` gives the area-equivalent radius sqrt(A / pi) of
   the fibre area A (smaller than the yarn's outline by sqrt(packing)). Both
   are always stored (``radius_q_um``, ``radius_area_um`` columns).
+- **truth and accuracy** — the centre estimates the centroid of the fibre
+  area, so on phantoms its truth is ``fibre_area_centroid_x_um`` /
+  ``fibre_area_centroid_y_um`` of ``yarn_true.csv`` (fibre centres weighted
+  by their section pi r^2 / cos(tilt)), and the "< 1 voxel RMS" target
+  refers to it. Measured (``benchmarks/bench_imaging.py --part centreline``):
+  0.22 px RMS on a 120-slice crop of the ``ring-spun`` preset (~272 fibres per slice),
+  0.50-0.56 px on ``tiny`` (14 fibres per slice), both unsmoothed (with a 25 μm
+  Gaussian along z: 0.34 px and 1.09 px, the fibre centroid of a thin yarn
+  changes faster along z than that window). The phantom's design
+  axis (``x_um``, ``y_um``; the centre of the disc the fibres were packed
+  in) is not what a centroid measures: a finite random packing is never
+  centred on its disc, and the truth fibre-area centroid itself lies 2.0 px
+  RMS from the design axis on that ring-spun crop (2.2 px on tiny), so every
+  centroid is ~2 px from it. Neither smoothing nor the hair trim is the
+  cause (on that crop both leave the design-axis error at 2.16 px). The outline
+  does carry the design axis -- the minimum enclosing circle of the fibre
+  pixels is 0.27 px from it on the hair-free crop -- but one hair moves
+  that circle by many pixels (1.4-1.6 px RMS over the 960 slices with 4
+  hairs even with a quantile trim), so it is not offered.
 - **valid** — False where the fibre area is below ``min_area_px`` or below
   ``min_area_fraction`` of the median area of the measured slices (empty,
   nearly empty, or cut slices); such slices carry NaN and no division by

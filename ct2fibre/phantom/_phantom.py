@@ -36,9 +36,18 @@ class Phantom:
         in μm in the volume frame, with ``radius_um``; a per-point ``hair``
         attribute (1 on hair fibres).
     yarn : Yarn
-        Truth yarn centre (x, y) and design radius per slice, μm; extra
-        columns ``n_fibres`` (fibres present) and ``fibre_centroid_x_um`` /
-        ``fibre_centroid_y_um`` (mean of the fibre centres in the slice).
+        Truth yarn centre (x, y) and design radius per slice, μm. ``x_um`` /
+        ``y_um`` are the design axis (the centre of the disc the fibres are
+        packed in, which the twist rotates about); extra columns
+        ``design_axis_x_um`` / ``design_axis_y_um`` (the same, named),
+        ``fibre_area_centroid_x_um`` / ``fibre_area_centroid_y_um`` (centroid
+        of the fibre area in the slice: fibre centres weighted by their
+        section pi r^2 / cos(tilt) -- the truth for an image centreline, see
+        :mod:`ct2fibre.centreline`), ``fibre_centroid_x_um`` /
+        ``fibre_centroid_y_um`` (unweighted mean of the fibre centres) and
+        ``n_fibres`` (fibres present). With N fibres the centroid sits about
+        2 px from the design axis (tiny, N ~ 20) and still ~1.7 px on the
+        ring-spun preset (N ~ 270): a finite packing is never centred exactly.
     params : PhantomParams
         Every knob used.
     hair_ids : set of int
@@ -160,9 +169,22 @@ def _make(p: PhantomParams, seed: int, progress=None, *, render: bool = True) ->
         cxm = np.where(cnt > 0, np.nansum(inside[:, :, 0], axis=0) / np.maximum(cnt, 1), np.nan)
         cym = np.where(cnt > 0, np.nansum(inside[:, :, 1], axis=0) / np.maximum(cnt, 1), np.nan)
     area = (present * (np.pi * rad[:, None] ** 2)).sum(axis=0)
+    # fibre-area centroid: each fibre weighted by its section in the slice, the
+    # ellipse pi r^2 / cos(tilt) of an inclined cylinder (what the centre of
+    # mass of the fibre pixels measures)
+    with np.errstate(invalid="ignore"):
+        dxy = np.gradient(inside[:, :, :2], v, axis=1) if nz > 1 else np.zeros_like(inside[:, :, :2])
+    sec = np.pi * rad[:, None] ** 2 * np.sqrt(1.0 + np.nan_to_num(np.sum(dxy**2, axis=2), nan=0.0))
+    sec = np.where(present, sec, 0.0)
+    wsum = sec.sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cxa = np.where(wsum > 0, np.nansum(inside[:, :, 0] * sec, axis=0) / wsum, np.nan)
+        cya = np.where(wsum > 0, np.nansum(inside[:, :, 1] * sec, axis=0) / wsum, np.nan)
     yarn = Yarn(zs, axis[:, 0].copy(), axis[:, 1].copy(), np.full(nz, g.radius_yarn_um),
                 attrs={"n_fibres": cnt.astype(np.int64), "fibre_centroid_x_um": cxm,
-                       "fibre_centroid_y_um": cym})
+                       "fibre_centroid_y_um": cym,
+                       "design_axis_x_um": axis[:, 0].copy(), "design_axis_y_um": axis[:, 1].copy(),
+                       "fibre_area_centroid_x_um": cxa, "fibre_area_centroid_y_um": cya})
 
     t1 = time.perf_counter()
     Pv = P / v

@@ -50,12 +50,34 @@ def test_centreline_on_phantom(ph, trim):
     y = yarn_centreline(ph.volume, voxel_um=vs, trim=trim)
     t = ph.yarn
     assert y.valid.all()
-    # the yarn centre is the centroid of the fibre area: compare with the truth fibre centroid
-    ex = y.x_um - t.attrs["fibre_centroid_x_um"]
-    ey = y.y_um - t.attrs["fibre_centroid_y_um"]
+    # the yarn centre is the centroid of the fibre area: compare with the truth fibre-area centroid
+    ex = y.x_um - t.attrs["fibre_area_centroid_x_um"]
+    ey = y.y_um - t.attrs["fibre_area_centroid_y_um"]
     assert np.sqrt(np.mean(ex**2 + ey**2)) / vs < 1.0
     # R95 of the fibre area is close to the design yarn radius
     assert np.median(y.radius_um) == pytest.approx(np.median(t.radius_um), rel=0.1)
+
+
+def _rms_px(x_um, y_um, tx_um, ty_um, vs):
+    return float(np.sqrt(np.nanmean((x_um - tx_um) ** 2 + (y_um - ty_um) ** 2)) / vs)
+
+
+def test_centreline_on_ring_spun_crop_both_truths():
+    """271 fibres: < 0.5 px from the truth fibre-area centroid; the design-axis error is the packing's own offset."""
+    ph = phantom.make_phantom("ring-spun", seed=0, n_slices=48)
+    vs, t = ph.voxel_um, ph.yarn
+    a = t.attrs
+    assert np.array_equal(a["design_axis_x_um"], t.x_um) and np.array_equal(a["design_axis_y_um"], t.y_um)
+    y = yarn_centreline(ph.volume, voxel_um=vs)
+    assert y.valid.all()
+    e_centroid = _rms_px(y.x_um, y.y_um, a["fibre_area_centroid_x_um"], a["fibre_area_centroid_y_um"], vs)
+    e_design = _rms_px(y.x_um, y.y_um, t.x_um, t.y_um, vs)
+    offset = _rms_px(a["fibre_area_centroid_x_um"], a["fibre_area_centroid_y_um"], t.x_um, t.y_um, vs)
+    assert e_centroid < 0.5  # target < 1 voxel; measured 0.22 px on 120 slices
+    # the truth centroid itself sits ~2 px off the design axis (a finite packing is not centred on
+    # its disc), so a centroid cannot reach < 1 px there; what remains is that offset
+    assert offset > 1.0
+    assert abs(e_design - offset) < e_centroid + 0.05
 
 
 @pytest.mark.parametrize(
