@@ -19,8 +19,13 @@ Two estimates, both reported:
   neighbouring overlaps (+-2) are re-scored each at its own best shift (a
   one-slice error can hide behind a sub-pixel shift where the yarn axis is
   inclined; the fibres' own motion cannot). NCC and correlation ignore
-  brightness and contrast differences. Confidence: contrast of the NCC peak
-  against the best overlap >= 2 slices away.
+  brightness and contrast differences. Confidence (in [0, 1], see
+  :func:`_image_confidence`): the peak-to-second-peak ratio of the NCC
+  curve mapped to 0..1 (how much the winner dominates the best overlap
+  >= 2 slices away, above the curve's median), times the significance of
+  its margin over the slice-to-slice scatter of the NCC (erf of the
+  margin in standard errors). Low texture along z (a flat NCC curve) or
+  noise comparable with the margin gives a low confidence.
 
 Conventions (DESIGN.md stitch report): ``overlap_slices`` leading slices of
 segment k+1 repeat the last slices of segment k; ``shift_px = (dy, dx)``
@@ -30,6 +35,7 @@ added to segment k+1's pixel coordinates brings them into segment k's frame.
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import asdict, dataclass, field
 
 import cv2
@@ -221,15 +227,72 @@ def _ncc_scores(T, H, shift, overlaps, hi_idx, sigma, lo, chunk=16):
     return scores
 
 
-def _pair_ncc(T, H, n, shift, idx, sigma, lo):
-    """Mean NCC of H[i] vs T[len(T) - n + i], i in idx, with H moved by ``shift`` (sub-pixel)."""
+def _pair_ncc_values(T, H, n, shift, idx, sigma, lo) -> np.ndarray:
+    """NCC of H[i] vs T[len(T) - n + i] for each i in idx, with H moved by ``shift`` (sub-pixel)."""
     s = np.asarray(shift, dtype=np.float64)
     si = np.floor(s).astype(int)
     m = 2
     (ty, tx), (hy, hx) = _crop_pair(T.shape[1:], si)
     hb = _shift_frac(_highpass(H[idx], sigma, lo), s - si)[:, hy, hx][:, m:-m, m:-m]
     tb = _highpass(T[len(T) - n + idx], sigma, lo)[:, ty, tx][:, m:-m, m:-m]
-    return float(np.mean(np.sum(_normalise_rows(hb) * _normalise_rows(tb), axis=1)))
+    return np.sum(_normalise_rows(hb) * _normalise_rows(tb), axis=1)
+
+
+def _paired_z(v_best: np.ndarray, v_other: np.ndarray) -> float:
+    """Mean of the per-pair NCC differences in units of its standard error (inf if they never vary)."""
+    d = np.asarray(v_best, dtype=np.float64) - np.asarray(v_other, dtype=np.float64)
+    mean = float(d.mean())
+    if mean <= 0:
+        return 0.0
+    se = float(d.std(ddof=1) / np.sqrt(d.size)) if d.size > 1 else 0.0
+    return mean / se if se > 0 else math.inf
+
+
+def _image_confidence(ncc: np.ndarray, best: int, z_neighbours: float) -> float:
+    """Confidence in [0, 1] of the image overlap: dominance x sharpness.
+
+    ``ncc`` is the NCC curve over the candidate overlaps and ``best`` its
+    winner; ``b`` is the curve's median (the no-match level) and ``c1`` the
+    peak score.
+
+    - dominance ``(c1 - c2) / (c1 - b)`` = ``1 - 1 / r``, the
+      peak-to-second-peak ratio ``r = (c1 - b) / (c2 - b)`` mapped to 0..1:
+      ``c2`` is the highest local maximum outside the peak's lobe (the run of
+      overlaps around the winner reached going downhill, or staying above
+      half maximum (c1 + b) / 2), or ``b`` if there is none;
+      0 when another overlap matches as well (a repeating or flat pattern),
+      1 when nothing outside the lobe rises above the baseline.
+    - sharpness ``erf(z / sqrt 2)`` (= 2 P - 1, P the normal probability that
+      the winner really beats the runner-up): ``z_neighbours`` is the
+      smallest, over the other overlaps within +-2 slices each at its own
+      best sub-pixel shift (a z error can hide behind a shift where the yarn
+      axis is inclined), of the mean per-slice NCC difference (the same head
+      slices matched at both) in units of its standard error. Low texture
+      along z -- slices that barely change from one to the next -- or noise
+      comparable with the margin gives z ~ 1 or less and a low confidence;
+      no other candidate (``min_overlap == max_overlap``) gives 0.
+    """
+    v = np.asarray(ncc, dtype=np.float64)
+    ok = np.isfinite(v)
+    c1, base = v[best], float(np.median(v[ok]))
+    if not c1 > base:
+        return 0.0
+    half = 0.5 * (c1 + base)
+    # the peak's lobe: downhill from the winner, and anything above half maximum joined to it
+    lo = best
+    while lo > 0 and ok[lo - 1] and (v[lo - 1] <= v[lo] or v[lo - 1] >= half):
+        lo -= 1
+    hi = best
+    while hi < len(v) - 1 and ok[hi + 1] and (v[hi + 1] <= v[hi] or v[hi + 1] >= half):
+        hi += 1
+    w = np.where(ok, v, -np.inf)
+    left = np.r_[-np.inf, w[:-1]]
+    right = np.r_[w[1:], -np.inf]
+    peaks = ok & (w >= left) & (w >= right)
+    peaks[lo : hi + 1] = False
+    c2 = max(float(v[peaks].max()), base) if peaks.any() else base
+    dominance = float(np.clip((c1 - c2) / (c1 - base), 0.0, 1.0))
+    return dominance * float(math.erf(z_neighbours / math.sqrt(2.0)))
 
 
 def _subpixel_shift(Tt, Hh, n, n_pairs, sigma, lo, upsample):
@@ -260,16 +323,13 @@ def _phase_shift(ref: np.ndarray, mov: np.ndarray, upsample: int, normalization=
     return np.asarray(shift, dtype=np.float64)
 
 
-def _peak_confidence(values: np.ndarray, best: int, larger_is_better: bool) -> float:
-    """1 - (second best outside +-2 of the winner) / best, in [0, 1] (or contrast for NCC)."""
-    v = np.asarray(values, dtype=np.float64)
+def _sd_confidence(sd: np.ndarray, best: int) -> float:
+    """SD estimate's confidence: 1 - (SD at the winner) / (lowest SD >= 2 overlaps away), in [0, 1]."""
+    v = np.asarray(sd, dtype=np.float64)
     far = np.abs(np.arange(len(v)) - best) >= 2
     rest = v[far & np.isfinite(v)]
     if rest.size == 0:
         return 0.0
-    if larger_is_better:
-        c1, c2 = v[best], rest.max()
-        return float(np.clip((c1 - c2) / max(1e-9, 1.0 - c2), 0.0, 1.0))
     s1, s2 = v[best], rest.min()
     return float(np.clip(1.0 - s1 / s2, 0.0, 1.0)) if s2 > 0 else 0.0
 
@@ -363,7 +423,7 @@ def estimate_junction(
     n_sd = int(overlaps[b])
     s_sd = (float(sh[b, 0]), float(sh[b, 1]))
     sd_min = float(sd[b])
-    sd_conf = _peak_confidence(np.where(np.isfinite(sd), sd, np.inf), b, larger_is_better=False)
+    sd_conf = _sd_confidence(np.where(np.isfinite(sd), sd, np.inf), b)
     j = Junction(
         overlap_slices=n_sd,
         shift_px=s_sd,
@@ -423,18 +483,24 @@ def estimate_junction(
     # Joint check of the neighbouring overlaps, each at its own best shift:
     # where the yarn axis is inclined, a one-slice error can be partly
     # compensated by a sub-pixel shift, but the fibres' own motion cannot.
+    # The same per-slice scores give the confidence's sharpness: how clearly
+    # the winner beats the other candidates, each at its own best shift.
     cand = [int(n) for n in range(n_img - 2, n_img + 3) if mn <= n <= mx]
+    z_nb = 0.0
     if len(cand) > 1:
         idx = np.unique(np.linspace(0, min(cand) - 1, min(2 * n_pairs, min(cand))).round().astype(int))
         best = (-np.inf, n_img, s3, A, B)
+        vals = {}
         for n in cand:
             s3n, An, Bn = (s3, A, B) if n == n_img else _subpixel_shift(Tt, Hh, n, n_pairs, highpass_px, lowpass_px, upsample)
-            sc = _pair_ncc(Tt, Hh, n, s3n[1:], idx, highpass_px, lowpass_px)
+            vals[n] = _pair_ncc_values(Tt, Hh, n, s3n[1:], idx, highpass_px, lowpass_px)
+            sc = float(np.mean(vals[n]))
             if sc > best[0]:
                 best = (sc, n, s3n, An, Bn)
         _, n_img, s3, A, B = best
         s_img = s3[1:]
         bi = int(np.flatnonzero(overlaps == n_img)[0])
+        z_nb = min(_paired_z(vals[n_img], vals[n]) for n in cand if n != n_img)
     pairs = np.arange(len(A))
     # spread of the single-pair estimates (coarser, 0.1 px) as a consistency check
     shifts = np.array([_phase_shift(A[i], B[i], 10, None) for i in range(len(pairs))])
@@ -442,7 +508,7 @@ def estimate_junction(
     if abs(s3[0]) > 0.5:
         j.warnings.append(f"image match is off by {s3[0]:.2f} slices along z at the chosen overlap")
     peak = float(ncc[bi])
-    conf = _peak_confidence(np.where(np.isfinite(ncc), ncc, -np.inf), bi, larger_is_better=True)
+    conf = _image_confidence(ncc, bi, z_nb)
     j.image_overlap_slices = n_img
     j.image_shift_px = (float(s_img[0]), float(s_img[1]))
     j.image_ncc = peak

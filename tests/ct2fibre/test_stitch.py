@@ -199,3 +199,40 @@ def test_stitch_memory_does_not_grow_with_segments(tmp_path):
         tracemalloc.stop()
     # 5 segments (2.5x the output) need no more memory than 2 (within noise)
     assert peaks[1] < 1.3 * peaks[0]
+
+
+def test_image_confidence_from_the_ncc_curve():
+    """Dominance of the peak x its sharpness: flat -> 0, one clean peak -> ~1, a rival peak halves it."""
+    from ct2fibre.stitch._estimate import _image_confidence, _paired_z
+
+    n = np.arange(40)
+    one = 0.1 + 0.8 * np.exp(-0.5 * ((n - 20) / 2.0) ** 2)
+    assert _image_confidence(one, 20, np.inf) == pytest.approx(1.0)
+    rival = one + 0.4 * np.exp(-0.5 * ((n - 32) / 2.0) ** 2)
+    assert 0.4 < _image_confidence(rival, 20, np.inf) < 0.6  # (c1 - c2) / (c1 - baseline) = 0.5
+    assert _image_confidence(np.full(40, 0.9), 20, np.inf) == 0.0
+    assert _image_confidence(one, 20, 0.0) == 0.0  # the neighbour matches as well
+    # sharpness: a consistent margin over the neighbour is significant, one lost in the scatter is not
+    rng = np.random.default_rng(0)
+    v = 0.5 + 0.05 * rng.standard_normal(32)
+    assert _paired_z(v + 0.02, v + 0.002 * rng.standard_normal(32)) > 10
+    assert _paired_z(v + 0.002, v + 0.05 * rng.standard_normal(32)) < 2
+
+
+def test_low_texture_overlap_gets_lower_confidence():
+    """Slices that barely change along z (slow twist) or heavy noise: lower confidence; none at all: error."""
+    conf = {}
+    for name, kw in [("textured", {}), ("slow twist", {"twist_slices_per_turn": 4000.0}), ("noisy", {"noise": 60.0})]:
+        segs, truth = synth_segments([50, 50], [20], [(0.0, 0.0), (1.3, -2.4)], seed=4, **YARN, **kw)
+        j = stitch(segs, voxel_um=1.0, max_overlap=50).junctions[0]
+        if name == "textured":
+            assert j.overlap_slices == 20 and _err(j, truth[0]) < 0.25
+        conf[name] = j.confidence
+    # measured: 1.00, 0.71 (and one slice off: the fibres barely move between slices), 0.71
+    assert conf["textured"] > 0.9
+    assert conf["slow twist"] < conf["textured"] - 0.15 and conf["noisy"] < conf["textured"] - 0.15
+    # a straight yarn of fibres parallel to z: every overlap matches, nothing to find
+    segs, _ = synth_segments([50, 50], [20], [(0.0, 0.0), (1.3, -2.4)], seed=4, **YARN,
+                             twist_slices_per_turn=1e6, axis_amplitude_px=0.0)
+    with pytest.raises(InputError, match=r"no plausible overlap.*confidence 0\.0"):
+        stitch(segs, voxel_um=1.0, max_overlap=50)
