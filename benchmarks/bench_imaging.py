@@ -126,7 +126,10 @@ def part_throughput(args):
     t, mask = best(lambda: preprocess(vol, watershed=False, threads=th).mask, args.repeat)
     add("median + threshold (Otsu of a 64-slice sample)", "ct2fibre preprocess(watershed=False)", t, copy_rate)
     t, _ = best(lambda: preprocess(vol, watershed=False, threshold=thr, threads=th).mask, args.repeat)
-    mt_rate = add("median + threshold (given threshold)", "ct2fibre preprocess(watershed=False, threshold=T)", t, copy_rate)
+    mt_rate = add("median + threshold (given threshold)", "ct2fibre preprocess(watershed=False, threshold=T): fused kernel",
+                  t, copy_rate)
+    t, _ = best(lambda: apply_threshold(median(vol, 3, threads=th), thr), args.repeat)
+    add("median + threshold (given threshold)", "ct2fibre median (OpenCV) then apply_threshold (cv2)", t, copy_rate)
     t, labels = best(lambda: separate_fibres(mask, threads=th), args.repeat)
     add("watershed per slice", "ct2fibre (numba h-maxima flood)", t, copy_rate)
 
@@ -142,8 +145,21 @@ def part_throughput(args):
     t, sk_lab = best(lambda: sk_ws(mask[:nsub]), 1)
     add("watershed per slice", f"scipy EDT + skimage h_maxima + watershed ({nsub} slices)", t, copy_rate,
         mask[:nsub].size / 1e6)
-    t, res = best(lambda: preprocess(vol, labels=True, threads=th), args.repeat)
-    full_rate = add("full preprocess (median, Otsu, watershed)", "ct2fibre preprocess", t, copy_rate)
+    # serial and parallel interleaved, best of each (the same voxels: checked below)
+    runs = {1: [np.inf, 0.0, None], th: [np.inf, 0.0, None]}
+    for _ in range(args.repeat):
+        for n in runs:
+            t1, res_n = best(lambda: preprocess(vol, labels=True, threads=n), 1)
+            if t1 < runs[n][0]:
+                runs[n][:2] = t1, _CPU["last"]
+            runs[n][2] = res_n
+    res = runs[th][2]
+    same = np.array_equal(runs[1][2].labels, res.labels) and np.array_equal(runs[1][2].mask, res.mask)
+    _CPU["last"] = runs[1][1]
+    add("full preprocess (median, Otsu, watershed)", "ct2fibre preprocess, threads=1", runs[1][0], copy_rate)
+    _CPU["last"] = runs[th][1]
+    full_rate = add("full preprocess (median, Otsu, watershed)", f"ct2fibre preprocess, threads={th}", runs[th][0],
+                    copy_rate)
     t, _ = best(lambda: slice_statistics(res.mask, threads=th), args.repeat)
     add("centreline of mask", "ct2fibre slice_statistics (trimmed, R95)", t, copy_rate)
     t, _ = best(lambda: [ndi.center_of_mass(m) for m in res.mask], args.repeat)
@@ -155,7 +171,9 @@ def part_throughput(args):
     print(f"median+threshold / copy = {mt_rate[0] / copy_rate[0]:.2f} wall, {mt_rate[1] / copy_rate[1]:.2f} CPU "
           f"(target >= 0.25); full preprocess {full_rate[0]:.1f} MVoxel/s wall, {full_rate[1]:.1f} MVoxel/CPU-s on {th} threads (target >= 50). "
           f"Load average during the run: {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs "
-          "(MVoxel/CPU-s x cores is the rate on idle cores)\n")
+          "(MVoxel/CPU-s x cores is the rate on idle cores)")
+    print(f"full preprocess threads={th} vs threads=1: {runs[1][0] / runs[th][0]:.2f}x wall, "
+          f"labels and mask voxel-identical: {same}\n")
 
     # median backends per dtype and size (what _median._cv2_ok picks)
     import cv2 as _cv2

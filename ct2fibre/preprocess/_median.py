@@ -11,7 +11,11 @@ the 3x3 median itself); the ``size // 2`` rows at each slice's top and
 bottom, which there see the neighbouring slice, are then recomputed from
 small stacked blocks with the edge rows replicated, so the result is
 exactly the per-slice median. Runs go to a thread pool (OpenCV releases
-the GIL).
+the GIL; ``cv2.medianBlur`` and ``cv2.threshold`` do not use OpenCV's own
+thread pool -- measured the same wall and CPU time with
+``cv2.setNumThreads(1)`` and ``(2)`` -- so our threads do not oversubscribe
+the cores). When a threshold follows, :mod:`._kernels_threshold` does both
+in one pass without this filter.
 """
 
 from __future__ import annotations

@@ -270,7 +270,12 @@ def _image_confidence(ncc: np.ndarray, best: int, z_neighbours: float) -> float:
       slices matched at both) in units of its standard error. Low texture
       along z -- slices that barely change from one to the next -- or noise
       comparable with the margin gives z ~ 1 or less and a low confidence;
-      no other candidate (``min_overlap == max_overlap``) gives 0.
+      no other candidate (``min_overlap == max_overlap``) gives 0. The
+      standard error treats the head slices as independent; neighbouring
+      slices are alike, so z is optimistic and the confidence a ranking
+      rather than a calibrated probability (bench_imaging --part stitch:
+      0.82-1.00 on the exact junctions; tests: ~0.7 where the fibres barely
+      move between slices or the noise is tripled, 0 for fibres parallel to z).
     """
     v = np.asarray(ncc, dtype=np.float64)
     ok = np.isfinite(v)
@@ -370,7 +375,7 @@ def estimate_junction(
     max_sd_px : float
         For ``method="sd"``: an SD minimum above this (px) means no plausible overlap.
     min_ncc, min_confidence : float
-        For ``method="image"``: the NCC peak and its contrast must reach these.
+        For ``method="image"``: the NCC peak and its confidence must reach these.
     highpass_px : float
         Sigma (px) of the Gaussian subtracted before the NCC (removes the yarn
         envelope so that fibre structure decides).
