@@ -8,8 +8,11 @@ parallel threads.
 Cost: O(P) per slice for P fibre pixels (a bucket queue on the quantised
 distance; union-find with path halving for basin merges). Measured on
 360 x 360 slices with ~270 touching fibres (benchmarks/bench_imaging.py):
-~2.5 ms CPU per slice for distance transform + flooding (~35 MVoxel per
-CPU-second), ~8x less CPU than scipy EDT + skimage h_maxima + watershed.
+~2.3 ms CPU per slice for distance transform + flooding (~50 MVoxel per
+CPU-second), ~10x less CPU than scipy EDT + skimage h_maxima + watershed.
+Tried and dropped (labels identical, no gain > 3 %): one fused neighbour
+loop, int32 bucket heads, a branch-free single-label fast path, numpy
+error model.
 """
 
 from __future__ import annotations
