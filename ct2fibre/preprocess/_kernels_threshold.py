@@ -8,12 +8,13 @@ sliding count that needs no sort: one pass reading the grey slice and
 writing the mask, with the edge rows and columns replicated like
 ``cv2.medianBlur`` / ``scipy.ndimage.median_filter(mode="nearest")``.
 
-Cost: O(k) per pixel (threshold once, a vertical count over k rows, a
-horizontal sum over k columns), branch-free uint8 lanes that LLVM
-vectorises. Measured on 360 x 360 uint8 slices, 1 thread: 1.07 ms for 64
-slices (7.8 GVoxel/s, half the rate of ``numpy.copy`` of the same stack),
-against 2.0 ms for ``cv2.medianBlur(3)`` alone and ~2.8 ms with
-``cv2.threshold`` after it.
+Cost: O(k) per pixel (each row thresholded once into a ring of k rows
+that stays in L1, a vertical count over the ring, a horizontal sum over k
+columns), branch-free uint8 lanes that LLVM vectorises. Measured on the
+160 x 360 x 360 uint8 benchmark stack, 1 thread, one process (load ~9 on 2
+CPUs): 4.5 ms (4.6 GVoxel/s; ``numpy.copy`` 1.45 ms), against 5.6 ms for a
+version thresholding whole slices first and ~10 ms CPU for
+``cv2.medianBlur(3)`` + ``cv2.threshold``.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from numba import njit
 
 
 @njit(cache=True, nogil=True)
-def _median_threshold_slices(src, thr, k, tb, col, out):
+def _median_threshold_slices(src, thr, k, rb, col, out):
     """Mask ``median_k(src[i]) > thr`` of every slice, written as 0/1 into ``out``.
 
     Parameters
@@ -35,8 +36,9 @@ def _median_threshold_slices(src, thr, k, tb, col, out):
         threshold and handles thresholds outside the dtype's range).
     k : int
         Odd window side (px), ``k * k <= 255`` (counts are uint8).
-    tb : (Y, X) uint8 scratch
-        The thresholded slice.
+    rb : (k, X) uint8 scratch
+        Ring of the thresholded rows y - k//2 .. y + k//2 (row r in ``rb[r % k]``,
+        rows outside the slice replicated from its edge).
     col : (X + k - 1,) uint8 scratch
         Vertical counts of one row with ``k // 2`` replicated columns at each end.
     out : (n, Y, X) uint8, output
@@ -49,23 +51,31 @@ def _median_threshold_slices(src, thr, k, tb, col, out):
     zero = np.uint8(0)
     for i in range(n):
         img = src[i]
-        for y in range(ny):
-            r = img[y]
-            t = tb[y]
+        # rows -h..h-1 (clamped) before the first output row
+        for r in range(-h, h):
+            rr = min(max(r, 0), ny - 1)
+            t = rb[(r + k) % k]
+            row = img[rr]
             for j in range(nx):
-                t[j] = one if r[j] > thr else zero
+                t[j] = one if row[j] > thr else zero
         for y in range(ny):
+            r = y + h
+            rr = min(r, ny - 1)
+            t = rb[r % k]
+            row = img[rr]
+            for j in range(nx):
+                t[j] = one if row[j] > thr else zero
             c = col[h : h + nx]
-            if k == 3:  # the study's size: unrolled, uint8 lanes
-                r0 = tb[max(y - 1, 0)]
-                r1 = tb[y]
-                r2 = tb[min(y + 1, ny - 1)]
+            if k == 3:
+                r0 = rb[(y - 1 + k) % k]
+                r1 = rb[y % k]
+                r2 = rb[(y + 1) % k]
                 for j in range(nx):
                     c[j] = np.uint8(np.uint8(r0[j] + r1[j]) + r2[j])
             else:
                 c[:] = 0
-                for dy in range(-h, h + 1):
-                    r0 = tb[min(max(y + dy, 0), ny - 1)]
+                for dy in range(k):
+                    r0 = rb[dy]
                     for j in range(nx):
                         c[j] = np.uint8(c[j] + r0[j])
             for j in range(h):

@@ -167,10 +167,10 @@ def median_threshold(src: np.ndarray, size: int, value: float, out: np.ndarray) 
         out[...] = 0
         return out
     thr = src.dtype.type(np.floor(v))  # x > v  <=>  x > floor(v) for integers
-    ny, nx = src.shape[1:]
+    nx = src.shape[2]
     w = getattr(_fused_scratch, "w", None)
-    if w is None or w[0].shape != (ny, nx) or w[1].size != nx + size - 1:
-        w = (np.empty((ny, nx), np.uint8), np.empty(nx + size - 1, np.uint8))
+    if w is None or w[0].shape != (size, nx):
+        w = (np.empty((size, nx), np.uint8), np.empty(nx + size - 1, np.uint8))
         _fused_scratch.w = w
     _median_threshold_slices(src, thr, int(size), w[0], w[1], out)
     return out
