@@ -141,9 +141,9 @@ def apply_threshold(img: np.ndarray, value: float, out: np.ndarray | None = None
 
 
 def fused_ok(dtype, size: int) -> bool:
-    """Whether :func:`median_threshold` applies: integer grey values and ``size**2 <= 255``."""
+    """Whether :func:`median_threshold` applies: native-order integer grey values and ``size**2 <= 255``."""
     dt = np.dtype(dtype)
-    return np.issubdtype(dt, np.integer) and 1 < size and size * size <= 255
+    return np.issubdtype(dt, np.integer) and dt.isnative and 1 < size and size * size <= 255
 
 
 _fused_scratch = threading.local()
