@@ -4,6 +4,7 @@ Run from the repository root::
 
     nice python benchmarks/bench_imaging.py                 # all three parts
     nice python benchmarks/bench_imaging.py --part throughput --slices 48 --threads 2
+    nice python benchmarks/bench_imaging.py --part full             # full preprocess, 1 vs 2 threads only
     nice python benchmarks/bench_imaging.py --part stitch
     nice python benchmarks/bench_imaging.py --part separation      # on ct2fibre.phantom tiny
     nice python benchmarks/bench_imaging.py --part centreline      # ring-spun crop + tiny, both truths
@@ -72,6 +73,36 @@ def table(rows, head):
     for r in rows:
         print("| " + " | ".join(str(v) for v in r) + " |")
     print()
+
+
+def _serial_vs_parallel(vol, th, repeat):
+    """Full preprocess with 1 and ``th`` threads interleaved: {n: [best wall, its CPU, _]}, result, identical?"""
+    from ct2fibre.preprocess import preprocess
+
+    runs = {1: [np.inf, 0.0, None], th: [np.inf, 0.0, None]}
+    for _ in range(repeat):
+        for n in runs:
+            t1, res_n = best(lambda: preprocess(vol, labels=True, threads=n), 1)
+            if t1 < runs[n][0]:
+                runs[n][:2] = t1, _CPU["last"]
+            runs[n][2] = res_n
+    res = runs[th][2]
+    same = np.array_equal(runs[1][2].labels, res.labels) and np.array_equal(runs[1][2].mask, res.mask)
+    return runs, res, same
+
+
+def part_full(args):
+    """Only the full preprocess, serial vs parallel interleaved (quick: run it when the machine is idle)."""
+    y = study_like(args.slices)
+    vol = y.volume
+    n = vol.size / 1e6
+    runs, _, same = _serial_vs_parallel(vol, args.threads, 3 * args.repeat)
+    print(f"## Full preprocess (median 3, Otsu, watershed) of {vol.shape} {vol.dtype}, best of {3 * args.repeat}, "
+          f"threads interleaved\n")
+    table([[k, f"{v[0] * 1e3:.1f}", f"{v[1] * 1e3:.1f}", f"{v[1] / v[0]:.2f}", f"{n / v[0]:.1f}", f"{n / v[1]:.1f}"]
+           for k, v in runs.items()], ["threads", "wall ms", "CPU ms", "cores used", "MVoxel/s (wall)", "MVoxel/CPU-s"])
+    print(f"threads={args.threads} vs 1: {runs[1][0] / runs[args.threads][0]:.2f}x wall; labels and mask "
+          f"voxel-identical: {same}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs\n")
 
 
 def part_throughput(args):
@@ -145,16 +176,7 @@ def part_throughput(args):
     t, sk_lab = best(lambda: sk_ws(mask[:nsub]), 1)
     add("watershed per slice", f"scipy EDT + skimage h_maxima + watershed ({nsub} slices)", t, copy_rate,
         mask[:nsub].size / 1e6)
-    # serial and parallel interleaved, best of each (the same voxels: checked below)
-    runs = {1: [np.inf, 0.0, None], th: [np.inf, 0.0, None]}
-    for _ in range(args.repeat):
-        for n in runs:
-            t1, res_n = best(lambda: preprocess(vol, labels=True, threads=n), 1)
-            if t1 < runs[n][0]:
-                runs[n][:2] = t1, _CPU["last"]
-            runs[n][2] = res_n
-    res = runs[th][2]
-    same = np.array_equal(runs[1][2].labels, res.labels) and np.array_equal(runs[1][2].mask, res.mask)
+    runs, res, same = _serial_vs_parallel(vol, th, 3 * args.repeat)
     _CPU["last"] = runs[1][1]
     add("full preprocess (median, Otsu, watershed)", "ct2fibre preprocess, threads=1", runs[1][0], copy_rate)
     _CPU["last"] = runs[th][1]
@@ -431,7 +453,8 @@ def part_scale(args):
 
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--part", choices=("throughput", "separation", "centreline", "stitch", "scale", "all"), default="all")
+    p.add_argument("--part", choices=("throughput", "full", "separation", "centreline", "stitch", "scale", "all"),
+                   default="all")
     p.add_argument("--centreline-slices", type=int, default=120, help="slices of the ring-spun crop")
     p.add_argument("--slices", type=int, default=160)
     p.add_argument("--threads", type=int, default=2)
@@ -448,6 +471,8 @@ def main():
     print(f"python {sys.version.split()[0]}, {os.cpu_count()} CPUs visible\n")
     if a.part in ("throughput", "all"):
         part_throughput(a)
+    if a.part == "full":
+        part_full(a)
     if a.part in ("separation", "all"):
         part_phantom_separation(a)
     if a.part in ("centreline", "all"):
