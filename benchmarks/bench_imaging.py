@@ -157,8 +157,11 @@ def part_throughput(args):
     t, mask = best(lambda: preprocess(vol, watershed=False, threads=th).mask, args.repeat)
     add("median + threshold (Otsu of a 64-slice sample)", "ct2fibre preprocess(watershed=False)", t, copy_rate)
     t, _ = best(lambda: preprocess(vol, watershed=False, threshold=thr, threads=th).mask, args.repeat)
-    mt_rate = add("median + threshold (given threshold)", "ct2fibre preprocess(watershed=False, threshold=T): fused kernel",
-                  t, copy_rate)
+    mt_rate = add("median + threshold (given threshold)",
+                  f"ct2fibre preprocess(watershed=False, threshold=T, threads={th}): fused kernel", t, copy_rate)
+    t, _ = best(lambda: preprocess(vol, watershed=False, threshold=thr, threads=1).mask, args.repeat)
+    mt1_rate = add("median + threshold (given threshold)",
+                   "ct2fibre preprocess(watershed=False, threshold=T, threads=1): fused kernel", t, copy_rate)
     t, _ = best(lambda: apply_threshold(median(vol, 3, threads=th), thr), args.repeat)
     add("median + threshold (given threshold)", "ct2fibre median (OpenCV) then apply_threshold (cv2)", t, copy_rate)
     t, labels = best(lambda: separate_fibres(mask, threads=th), args.repeat)
@@ -190,8 +193,8 @@ def part_throughput(args):
     add("centreline of grey (median+Otsu+centre)", "ct2fibre yarn_centreline", t, copy_rate)
     table(rows, ["stage", "implementation", "wall ms", "CPU ms", "MVoxel/s (wall)", "MVoxel/CPU-s",
                  "x copy (wall)", "x copy (CPU)"])
-    print(f"median+threshold / copy = {mt_rate[0] / copy_rate[0]:.2f} wall, {mt_rate[1] / copy_rate[1]:.2f} CPU "
-          f"(target >= 0.25); full preprocess {full_rate[0]:.1f} MVoxel/s wall, {full_rate[1]:.1f} MVoxel/CPU-s on {th} threads (target >= 50). "
+    print(f"median+threshold / copy = {mt_rate[0] / copy_rate[0]:.2f} wall with {th} threads, "
+          f"{mt1_rate[0] / copy_rate[0]:.2f} with 1 thread (target >= 0.25); full preprocess {full_rate[0]:.1f} MVoxel/s wall, {full_rate[1]:.1f} MVoxel/CPU-s on {th} threads (target >= 50). "
           f"Load average during the run: {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs "
           "(MVoxel/CPU-s x cores is the rate on idle cores)")
     print(f"full preprocess threads={th} vs threads=1: {runs[1][0] / runs[th][0]:.2f}x wall, "
