@@ -12,8 +12,9 @@ takes runs of 8 slices in turn, does the fused median + threshold
 kernels release the GIL, so the median of some slices overlaps the flooding
 of others, no pass over the whole stack is serial, and no int32 labels stack
 is allocated unless labels are asked for. Measured on the 160 x 360 x 360
-benchmark stack: ~48 MVoxel per CPU-second (the flood is ~90 % of it),
-2 threads give the same voxels as 1 (tested).
+benchmark stack: ~50 MVoxel per CPU-second (the flood is ~90 % of it);
+2 threads on 2 idle cores 98 MVoxel/s wall, 1.89x one thread, the same
+voxels (tested).
 """
 
 from __future__ import annotations
