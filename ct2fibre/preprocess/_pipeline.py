@@ -3,6 +3,18 @@
 All three paths share :func:`_process_block`, the same threshold sample
 (:func:`._threshold.sample_indices`) and the same per-slice labelling, so they
 give voxel-for-voxel the same mask.
+
+Per-slice mode (the study's, the default): the Otsu threshold comes from
+the median of the sampled slices only; then each of ``threads`` threads
+takes runs of 8 slices in turn, does the fused median + threshold
+(:mod:`._kernels_threshold`, one pass) and floods each slice
+(:mod:`._kernels`), cutting the watershed lines from the mask in place. All
+kernels release the GIL, so the median of some slices overlaps the flooding
+of others, no pass over the whole stack is serial, and no int32 labels stack
+is allocated unless labels are asked for. Measured on the 160 x 360 x 360
+benchmark stack: ~50 MVoxel per CPU-second (the flood is ~90 % of it);
+2 threads on 2 idle cores 98 MVoxel/s wall, 1.89x one thread, the same
+voxels (tested).
 """
 
 from __future__ import annotations
@@ -19,7 +31,7 @@ import numpy as np
 from .._shared.errors import InputError
 from .._shared.validation import check_volume
 from ._median import _check_size, _MODES, default_threads, for_slice_runs, median, median_slice, median_tall, tall_ok
-from ._threshold import apply_threshold, grey_histogram, otsu_from_histogram, sample_indices
+from ._threshold import apply_threshold, fused_ok, grey_histogram, median_threshold, otsu_from_histogram, sample_indices
 from ._watershed import _check_h, _watershed_into, separate_fibres, watershed_slice
 
 __all__ = [
@@ -106,30 +118,42 @@ def compute_threshold(
     dtype = np.dtype(volume.dtype)
     floating = np.issubdtype(dtype, np.floating)
     chunks = []
-    # read runs of consecutive sampled slices together (all slices: one slab at a time)
-    runs = np.split(idx, np.flatnonzero(np.diff(idx) != 1) + 1)
-    for run in runs:
-        for a in range(int(run[0]), int(run[-1]) + 1, 64):
-            b = min(a + 64, int(run[-1]) + 1)
-            lo, hi = max(0, a - halo), min(nz, b + halo)
-            block = np.asarray(volume[lo:hi])
-            filt = median(block, k, mode=mode, threads=threads)[a - lo : a - lo + (b - a)]
-            if floating:
-                chunks.append(filt.copy())
-                continue
-            c, x = grey_histogram(filt)
-            if hist is None:
-                hist, centres = c, x
-            else:
-                if c.size != hist.size or x[0] != centres[0]:  # generic integers: align ranges
-                    lo_v = min(x[0], centres[0])
-                    hi_v = max(x[-1], centres[-1])
-                    new = np.zeros(int(hi_v - lo_v) + 1, np.int64)
-                    new[int(centres[0] - lo_v) : int(centres[0] - lo_v) + hist.size] += hist
-                    new[int(x[0] - lo_v) : int(x[0] - lo_v) + c.size] += c
-                    hist, centres = new, np.arange(lo_v, hi_v + 1, dtype=np.float64)
+
+    def filtered_blocks():
+        if halo == 0:
+            # slices are filtered independently: gather the sampled slices, one median call per 64
+            for a in range(0, idx.size, 64):
+                sel = idx[a : a + 64]
+                if isinstance(volume, np.ndarray):
+                    block = volume[sel]
                 else:
-                    hist += c
+                    block = np.stack([np.asarray(volume[int(i)]) for i in sel])
+                yield median(block, k, mode=mode, threads=threads)
+            return
+        # 3-D: runs of consecutive sampled slices with their halo
+        for run in np.split(idx, np.flatnonzero(np.diff(idx) != 1) + 1):
+            for a in range(int(run[0]), int(run[-1]) + 1, 64):
+                b = min(a + 64, int(run[-1]) + 1)
+                lo, hi = max(0, a - halo), min(nz, b + halo)
+                yield median(np.asarray(volume[lo:hi]), k, mode=mode, threads=threads)[a - lo : a - lo + (b - a)]
+
+    for filt in filtered_blocks():
+        if floating:
+            chunks.append(filt.copy())
+            continue
+        c, x = grey_histogram(filt)
+        if hist is None:
+            hist, centres = c, x
+        else:
+            if c.size != hist.size or x[0] != centres[0]:  # generic integers: align ranges
+                lo_v = min(x[0], centres[0])
+                hi_v = max(x[-1], centres[-1])
+                new = np.zeros(int(hi_v - lo_v) + 1, np.int64)
+                new[int(centres[0] - lo_v) : int(centres[0] - lo_v) + hist.size] += hist
+                new[int(x[0] - lo_v) : int(x[0] - lo_v) + c.size] += c
+                hist, centres = new, np.arange(lo_v, hi_v + 1, dtype=np.float64)
+            else:
+                hist += c
     if floating:
         hist, centres = grey_histogram(np.concatenate(chunks))
     return otsu_from_histogram(hist, centres)
@@ -151,7 +175,8 @@ def _process_block(block, halo_lo, halo_hi, k, mode, thr, watershed, h, want_lab
     return mask, (labels if want_labels else None)
 
 
-_CHUNK = 64  # slices per fused median -> threshold step (one OpenCV call each; measured: 8 was slower)
+_CHUNK = 64  # slices per OpenCV median call (one call per slice costs more than a 3x3 median; measured: 8 was slower)
+_WS_CHUNK = 8  # slices per task with the watershed (~20 ms of work: load balance between threads)
 
 
 def _median_chunk(src, k, dst):
@@ -164,39 +189,45 @@ def _median_chunk(src, k, dst):
 
 
 def _process_slices(block, k, thr, watershed, h, want_labels, threads):
-    """Per-slice median -> threshold (-> watershed), each thread on a run of slices.
+    """Per-slice median -> threshold (-> watershed), the threads taking runs of slices.
 
-    Each thread filters chunks of a few slices with one OpenCV call
-    (:func:`._median.median_tall`) and thresholds them while they are in
-    cache; with the watershed, each thresholded slice is labelled straight
-    into the output. The result is identical to the unfused steps.
+    Integer stacks go through the fused median-threshold kernel
+    (:func:`._threshold.median_threshold`, one pass, no filtered copy); other
+    dtypes through an OpenCV median of a few slices at a time
+    (:func:`._median.median_tall`) thresholded while in cache. With the
+    watershed each thresholded slice is labelled in the same thread and its
+    separating lines cut from the mask, so the median of some slices runs
+    while others are flooded and no pass over the whole stack remains. The
+    result is identical to the unfused steps and to ``threads=1``.
     """
     nthr = default_threads() if threads is None else max(1, int(threads))
     src = np.ascontiguousarray(block)
     nz = src.shape[0]
     mask = np.empty(src.shape, np.uint8)
-    labels = np.empty(src.shape, np.int32) if watershed else None
+    labels = np.empty(src.shape, np.int32) if watershed and want_labels else None
+    fused = k > 1 and fused_ok(src.dtype, k)
+    step = _WS_CHUNK if watershed else _CHUNK
 
     def run(ix):
         if not len(ix):
             return
-        tmp = np.empty((min(_CHUNK, len(ix)),) + src.shape[1:], src.dtype)
-        for a in range(ix.start, ix.stop, _CHUNK):
-            b = min(a + _CHUNK, ix.stop)
-            f = tmp[: b - a]
-            if k > 1:
-                _median_chunk(src[a:b], k, f)
+        tmp = None if fused or k == 1 else np.empty((min(step, len(ix)),) + src.shape[1:], src.dtype)
+        for a in range(ix.start, ix.stop, step):
+            b = min(a + step, ix.stop)
+            if fused:
+                median_threshold(src[a:b], k, thr, mask[a:b])
             else:
-                f[...] = src[a:b]
-            apply_threshold(f, thr, out=mask[a:b])
+                f = src[a:b] if k == 1 else tmp[: b - a]
+                if k > 1:
+                    _median_chunk(src[a:b], k, f)
+                apply_threshold(f, thr, out=mask[a:b])
             if watershed:
                 for i in range(a, b):
-                    _watershed_into(mask[i], h, labels[i])
+                    _watershed_into(mask[i], h, None if labels is None else labels[i], cut_lines=True)
 
-    for_slice_runs(run, nz, nthr)
-    if not watershed:
-        return mask.view(np.bool_), None
-    return labels > 0, (labels if want_labels else None)
+    # with the watershed, runs of _WS_CHUNK slices are handed out as threads finish
+    for_slice_runs(run, nz, nthr, chunk=_WS_CHUNK if watershed else None)
+    return mask.view(np.bool_), labels
 
 
 def _process_filtered(filt, thr, watershed, h, want_labels, threads):
@@ -269,9 +300,11 @@ def preprocess(
     vol = check_volume(volume)
     _check_grey(vol.dtype)
     k, mode, h = _check_opts(median_size, median_mode, h_px, watershed)
-    if threshold is None or (isinstance(threshold, str) and threshold.lower() == "otsu"):
-        # the whole stack is filtered anyway: take the Otsu sample from it
-        # (the same slices and values compute_threshold would filter again)
+    if mode == "3d" and k > 1 and (threshold is None or (isinstance(threshold, str) and threshold.lower() == "otsu")):
+        # the slow 3-D median is needed for the whole stack anyway: take the
+        # Otsu sample from it (the same slices and values compute_threshold
+        # would filter again). Per slice, the sample's median is cheap and the
+        # fused median-threshold pass then needs no filtered copy of the stack.
         sample_indices(vol.shape[0], threshold_sample)  # validates the sample size
         filt = median(vol, k, mode=mode, threads=threads)
         thr = _otsu_of_sample(filt, threshold_sample)
