@@ -4,8 +4,10 @@ Run from the repository root::
 
     nice python benchmarks/bench_imaging.py                 # all three parts
     nice python benchmarks/bench_imaging.py --part throughput --slices 48 --threads 2
+    nice python benchmarks/bench_imaging.py --part full             # full preprocess, 1 vs 2 threads only
     nice python benchmarks/bench_imaging.py --part stitch
     nice python benchmarks/bench_imaging.py --part separation      # on ct2fibre.phantom tiny
+    nice python benchmarks/bench_imaging.py --part centreline      # ring-spun crop + tiny, both truths
     nice python benchmarks/bench_imaging.py --part scale --cap-mb 200
 
 Prints Markdown tables. The study-like stack: 10 um fibres at 0.81 um voxels
@@ -73,6 +75,36 @@ def table(rows, head):
     print()
 
 
+def _serial_vs_parallel(vol, th, repeat):
+    """Full preprocess with 1 and ``th`` threads interleaved: {n: [best wall, its CPU, _]}, result, identical?"""
+    from ct2fibre.preprocess import preprocess
+
+    runs = {1: [np.inf, 0.0, None], th: [np.inf, 0.0, None]}
+    for _ in range(repeat):
+        for n in runs:
+            t1, res_n = best(lambda: preprocess(vol, labels=True, threads=n), 1)
+            if t1 < runs[n][0]:
+                runs[n][:2] = t1, _CPU["last"]
+            runs[n][2] = res_n
+    res = runs[th][2]
+    same = np.array_equal(runs[1][2].labels, res.labels) and np.array_equal(runs[1][2].mask, res.mask)
+    return runs, res, same
+
+
+def part_full(args):
+    """Only the full preprocess, serial vs parallel interleaved (quick: run it when the machine is idle)."""
+    y = study_like(args.slices)
+    vol = y.volume
+    n = vol.size / 1e6
+    runs, _, same = _serial_vs_parallel(vol, args.threads, 3 * args.repeat)
+    print(f"## Full preprocess (median 3, Otsu, watershed) of {vol.shape} {vol.dtype}, best of {3 * args.repeat}, "
+          f"threads interleaved\n")
+    table([[k, f"{v[0] * 1e3:.1f}", f"{v[1] * 1e3:.1f}", f"{v[1] / v[0]:.2f}", f"{n / v[0]:.1f}", f"{n / v[1]:.1f}"]
+           for k, v in runs.items()], ["threads", "wall ms", "CPU ms", "cores used", "MVoxel/s (wall)", "MVoxel/CPU-s"])
+    print(f"threads={args.threads} vs 1: {runs[1][0] / runs[args.threads][0]:.2f}x wall; labels and mask "
+          f"voxel-identical: {same}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs\n")
+
+
 def part_throughput(args):
     import cv2
     import scipy.ndimage as ndi
@@ -125,7 +157,13 @@ def part_throughput(args):
     t, mask = best(lambda: preprocess(vol, watershed=False, threads=th).mask, args.repeat)
     add("median + threshold (Otsu of a 64-slice sample)", "ct2fibre preprocess(watershed=False)", t, copy_rate)
     t, _ = best(lambda: preprocess(vol, watershed=False, threshold=thr, threads=th).mask, args.repeat)
-    mt_rate = add("median + threshold (given threshold)", "ct2fibre preprocess(watershed=False, threshold=T)", t, copy_rate)
+    mt_rate = add("median + threshold (given threshold)",
+                  f"ct2fibre preprocess(watershed=False, threshold=T, threads={th}): fused kernel", t, copy_rate)
+    t, _ = best(lambda: preprocess(vol, watershed=False, threshold=thr, threads=1).mask, args.repeat)
+    mt1_rate = add("median + threshold (given threshold)",
+                   "ct2fibre preprocess(watershed=False, threshold=T, threads=1): fused kernel", t, copy_rate)
+    t, _ = best(lambda: apply_threshold(median(vol, 3, threads=th), thr), args.repeat)
+    add("median + threshold (given threshold)", "ct2fibre median (OpenCV) then apply_threshold (cv2)", t, copy_rate)
     t, labels = best(lambda: separate_fibres(mask, threads=th), args.repeat)
     add("watershed per slice", "ct2fibre (numba h-maxima flood)", t, copy_rate)
 
@@ -141,8 +179,12 @@ def part_throughput(args):
     t, sk_lab = best(lambda: sk_ws(mask[:nsub]), 1)
     add("watershed per slice", f"scipy EDT + skimage h_maxima + watershed ({nsub} slices)", t, copy_rate,
         mask[:nsub].size / 1e6)
-    t, res = best(lambda: preprocess(vol, labels=True, threads=th), args.repeat)
-    full_rate = add("full preprocess (median, Otsu, watershed)", "ct2fibre preprocess", t, copy_rate)
+    runs, res, same = _serial_vs_parallel(vol, th, 3 * args.repeat)
+    _CPU["last"] = runs[1][1]
+    add("full preprocess (median, Otsu, watershed)", "ct2fibre preprocess, threads=1", runs[1][0], copy_rate)
+    _CPU["last"] = runs[th][1]
+    full_rate = add("full preprocess (median, Otsu, watershed)", f"ct2fibre preprocess, threads={th}", runs[th][0],
+                    copy_rate)
     t, _ = best(lambda: slice_statistics(res.mask, threads=th), args.repeat)
     add("centreline of mask", "ct2fibre slice_statistics (trimmed, R95)", t, copy_rate)
     t, _ = best(lambda: [ndi.center_of_mass(m) for m in res.mask], args.repeat)
@@ -151,10 +193,12 @@ def part_throughput(args):
     add("centreline of grey (median+Otsu+centre)", "ct2fibre yarn_centreline", t, copy_rate)
     table(rows, ["stage", "implementation", "wall ms", "CPU ms", "MVoxel/s (wall)", "MVoxel/CPU-s",
                  "x copy (wall)", "x copy (CPU)"])
-    print(f"median+threshold / copy = {mt_rate[0] / copy_rate[0]:.2f} wall, {mt_rate[1] / copy_rate[1]:.2f} CPU "
-          f"(target >= 0.25); full preprocess {full_rate[0]:.1f} MVoxel/s wall, {full_rate[1]:.1f} MVoxel/CPU-s on {th} threads (target >= 50). "
+    print(f"median+threshold / copy = {mt_rate[0] / copy_rate[0]:.2f} wall with {th} threads, "
+          f"{mt1_rate[0] / copy_rate[0]:.2f} with 1 thread (target >= 0.25); full preprocess {full_rate[0]:.1f} MVoxel/s wall, {full_rate[1]:.1f} MVoxel/CPU-s on {th} threads (target >= 50). "
           f"Load average during the run: {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs "
-          "(MVoxel/CPU-s x cores is the rate on idle cores)\n")
+          "(MVoxel/CPU-s x cores is the rate on idle cores)")
+    print(f"full preprocess threads={th} vs threads=1: {runs[1][0] / runs[th][0]:.2f}x wall, "
+          f"labels and mask voxel-identical: {same}\n")
 
     # median backends per dtype and size (what _median._cv2_ok picks)
     import cv2 as _cv2
@@ -223,6 +267,40 @@ def part_phantom_separation(args):
           f"{ph.params.min_gap_um} um = {ph.params.min_gap_um / vs:.1f} px)\n")
     table([[n, s["n"], f"{s['one_label']:.3f}", f"{s['merged']:.3f}", f"{s['split']:.3f}", f"{s['missed']:.3f}"]
            for n, s in rows], ["preprocess", "sections", "one label", "merged", "split", "missed"])
+
+
+def part_centreline(args):
+    """Centre error of yarn_centreline against both truths of ct2fibre.phantom (yarn_true.csv columns)."""
+    from ct2fibre.centreline import yarn_centreline
+    from ct2fibre.phantom import make_phantom
+
+    rows = []
+    for preset, nz in (("ring-spun", args.centreline_slices), ("tiny", None)):
+        t0 = time.perf_counter()
+        ph = make_phantom(preset, seed=0, **({} if nz is None else {"n_slices": nz}))
+        t_make = time.perf_counter() - t0
+        vs, t = ph.voxel_um, ph.yarn
+        a = t.attrs
+        cx, cy = a["fibre_area_centroid_x_um"], a["fibre_area_centroid_y_um"]
+
+        def rms(x, y, tx, ty):
+            return float(np.sqrt(np.nanmean((x - tx) ** 2 + (y - ty) ** 2)) / vs)
+
+        name = f"{preset} {ph.shape[0]} x {ph.shape[1]} x {ph.shape[2]}, {int(np.median(a['n_fibres']))} fibres/slice"
+        rows.append([name, "truth fibre-area centroid itself", "", f"{rms(cx, cy, t.x_um, t.y_um):.2f}",
+                     f"{rms(a['fibre_centroid_x_um'], a['fibre_centroid_y_um'], t.x_um, t.y_um):.2f}", f"(made in {t_make:.1f} s)"])
+        for trim, smooth in ((1.5, None), (0.0, None), (1.5, 25.0)):
+            t0 = time.perf_counter()
+            y = yarn_centreline(ph.volume, voxel_um=vs, trim=trim, smooth_um=smooth, threads=args.threads)
+            dt = time.perf_counter() - t0
+            rows.append([name, f"yarn_centreline trim {trim}, smooth {smooth or 'off'}" + (" um" if smooth else ""),
+                         f"{rms(y.x_um, y.y_um, cx, cy):.2f}", f"{rms(y.x_um, y.y_um, t.x_um, t.y_um):.2f}",
+                         f"{rms(y.x_um, y.y_um, a['fibre_centroid_x_um'], a['fibre_centroid_y_um']):.2f}", f"{dt:.2f}"])
+    print("## Centreline: RMS centre error (voxels) against the two truths of yarn_true.csv\n")
+    print("Target < 1 voxel against the fibre-area centroid (fibre_area_centroid_*: what a centre of mass "
+          "measures); the design axis (x_um, y_um = design_axis_*) is the packing disc's centre.\n")
+    table(rows, ["phantom", "estimate", "vs fibre-area centroid", "vs design axis", "vs mean of fibre centres",
+                 "time s"])
 
 
 def part_stitch(args):
@@ -378,7 +456,9 @@ def part_scale(args):
 
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--part", choices=("throughput", "separation", "stitch", "scale", "all"), default="all")
+    p.add_argument("--part", choices=("throughput", "full", "separation", "centreline", "stitch", "scale", "all"),
+                   default="all")
+    p.add_argument("--centreline-slices", type=int, default=120, help="slices of the ring-spun crop")
     p.add_argument("--slices", type=int, default=160)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--repeat", type=int, default=3)
@@ -394,8 +474,12 @@ def main():
     print(f"python {sys.version.split()[0]}, {os.cpu_count()} CPUs visible\n")
     if a.part in ("throughput", "all"):
         part_throughput(a)
+    if a.part == "full":
+        part_full(a)
     if a.part in ("separation", "all"):
         part_phantom_separation(a)
+    if a.part in ("centreline", "all"):
+        part_centreline(a)
     if a.part in ("stitch", "all"):
         part_stitch(a)
     if a.part in ("scale", "all"):

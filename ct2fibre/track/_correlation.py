@@ -112,9 +112,11 @@ def _profile(rho: np.ndarray, ri: float, ro: float, rm: float, blur: float = 0.0
         return _profile_sharp(rho, ri, ro, rm)
     from scipy.special import i0e
 
+    # integrand step h, output table every 0.02 voxel (linear interpolation of the smooth
+    # blurred profile: error < 1e-4); a finer table cost ~0.15 s per call
     h = min(0.01, blur / 8)
     rr = np.arange(0.0, rm + 6 * blur + h, h)
-    r_tab = np.arange(0.0, float(np.max(rho)) + 2 * h, h)
+    r_tab = np.arange(0.0, float(np.max(rho)) + 0.04, 0.02)
     f = _profile_sharp(rr, ri, ro, rm)
     s2 = blur * blur
     ker = (rr[None, :] / s2) * i0e(r_tab[:, None] * rr[None, :] / s2) * np.exp(
@@ -160,6 +162,33 @@ def disc_kernels(params: TrackParams, voxel_um: float, *, supersample: int = 8):
     with np.errstate(invalid="ignore", divide="ignore"):
         st2 = np.where(km > 0, kt**2 / np.where(km > 0, km, 1.0), 0.0)
     return kt.astype(np.float32), km.astype(np.float32), float(km.sum()), float(kt.sum()), float(st2.sum())
+
+
+def interpolated_st2(kt: np.ndarray, km: np.ndarray, steps: int = 8) -> np.ndarray:
+    """Σ(m·t)²/m of the bilinearly interpolated template at in-slice fractions (a, b)/steps.
+
+    Reading the disc-filter maps at a fractional position (fy, fx) by bilinear
+    interpolation correlates the image with the mixture of the template shifted
+    to the four neighbouring voxels (weights (1−fy)(1−fx), ...): its Σm and Σmt
+    equal the template's, its Σ(mt)²/m is lower. Returns the (steps+1, steps+1)
+    table of that sum (float64), used by the correlation's denominator.
+    """
+    n = kt.shape[0]
+    out = np.empty((steps + 1, steps + 1))
+    kt64 = kt.astype(np.float64)
+    km64 = km.astype(np.float64)
+    for a in range(steps + 1):
+        for b in range(steps + 1):
+            fy, fx = a / steps, b / steps
+            mt = np.zeros((n + 1, n + 1))
+            mm = np.zeros((n + 1, n + 1))
+            for dy, dx, w in ((0, 0, (1 - fy) * (1 - fx)), (0, 1, (1 - fy) * fx), (1, 0, fy * (1 - fx)),
+                              (1, 1, fy * fx)):
+                mt[dy:dy + n, dx:dx + n] += w * kt64
+                mm[dy:dy + n, dx:dx + n] += w * km64
+            ok = mm > 0
+            out[a, b] = float(np.sum(mt[ok] ** 2 / mm[ok]))
+    return out
 
 
 def direct_template(params: TrackParams, voxel_um: float, dirs: np.ndarray):
@@ -208,6 +237,12 @@ class _Engine:
         self.direct = params.orientation_cone_deg > 45.0
         d = self.orient.dirs
         self.kt, self.km, self.n1, self.st1, self.st21 = disc_kernels(params, voxel_um)
+        self.t2_table = interpolated_st2(self.kt, self.km)
+        # orientations of the fine set near each orientation (a prior from the neighbouring slice)
+        fine = d[: self.orient.n_fine]
+        near = np.abs(d @ fine.T) >= math.cos(math.radians(1.5 * params.angular_sampling_deg))
+        self.pnb_start = np.concatenate([[0], np.cumsum(near.sum(axis=1))]).astype(np.int64)
+        self.pnb_idx = np.nonzero(near)[1].astype(np.int64)
         half = 0.5 * params.cylinder_length_um / voxel_um
         if self.direct:
             self.offs, self.tw, self.ww = direct_template(params, voxel_um, d)
@@ -234,6 +269,8 @@ class _Engine:
         #: kernel spectra for :meth:`maps`, per padded slice size
         self._spec_key = None
         self._spec = None
+        self._face_key = None
+        self._face = None
         self._buffers: dict[str, np.ndarray] = {}
 
     # -- per-slab preparation -------------------------------------------------
@@ -278,8 +315,11 @@ class _Engine:
 
         Correlation by FFT per slice (OpenCV, real packed spectra): two forward
         and three inverse transforms per slice, the kernel spectra computed
-        once; borders reflected (as ``cv2.BORDER_REFLECT``). (Slices in two
-        threads measured slower on the loaded 2-core machine: not done.)
+        once; the slices are zero-padded, and :meth:`face_constants` gives the
+        template sums of the disc clipped to the slice, so that near an x-y
+        face the correlation is that of the template clipped to the volume and
+        renormalised (fibres cut by a face). (Slices in two threads measured
+        slower on the loaded 2-core machine: not done.)
         """
         Z, Y, X = sm.shape
         R = self.kt.shape[0] // 2
@@ -299,7 +339,7 @@ class _Engine:
         b2 = np.zeros((H, W), np.float32)
         ph, pw = Y + 2 * R, X + 2 * R
         for k in range(Z):
-            P = cv2.copyMakeBorder(sm[k], R, R, R, R, cv2.BORDER_REFLECT)
+            P = cv2.copyMakeBorder(sm[k], R, R, R, R, cv2.BORDER_CONSTANT, value=0)
             b1[:ph, :pw] = P
             np.multiply(P, P, out=b2[:ph, :pw])
             f1 = cv2.dft(b1, flags=0, nonzeroRows=ph)
@@ -309,10 +349,27 @@ class _Engine:
                 M[c, k] = r[:Y, :X]
         return M
 
+    def face_constants(self, Y: int, X: int) -> np.ndarray:
+        """(3, Y, X) float32: Σm, Σmt, Σmt²/m of the template disc clipped to a Y × X slice.
+
+        Equal to the whole disc's ``n1, st1, st21`` farther than the disc
+        radius from the x-y faces (cached per slice size).
+        """
+        if self._face_key != (Y, X):
+            with np.errstate(invalid="ignore", divide="ignore"):
+                k2 = np.where(self.km > 0, self.kt.astype(np.float64) ** 2 / np.where(self.km > 0, self.km, 1.0), 0.0)
+            one = np.ones((Y, X), np.float32)
+            G = np.empty((3, Y, X), np.float32)
+            for c, k in enumerate((self.km, self.kt, k2.astype(np.float32))):
+                G[c] = cv2.filter2D(one, cv2.CV_32F, k, borderType=cv2.BORDER_CONSTANT)
+            self._face, self._face_key = G, (Y, X)
+        return self._face
+
     def axial_map(self, M: np.ndarray) -> np.ndarray:
         """Correlation (−1..1) of the short z-aligned cylinder (``w0`` slices) at every voxel."""
         out = self._buffer("axial", M.shape[1:])
-        K._axial_corr(M, self.w0, self.n1, self.st1, self.st21, out)
+        K._axial_corr(M, self.face_constants(*M.shape[2:]), self.kt.shape[0] // 2, self.n1, self.st1, self.st21,
+                      self.w0, out)
         return out
 
     def peaks(self, C: np.ndarray, z_lo: int, z_hi: int, thresh: float):
@@ -335,8 +392,14 @@ class _Engine:
         fx = _parabola(C, z, y, x, nx, axis=2)
         return z, y + fy, x + fx
 
-    def orient_at(self, sm, M, z, y, x, refine=True):
-        """Best correlation (−1..1), unit orientation (N, 3) and refined (y, x) at points."""
+    def orient_at(self, sm, M, z, y, x, refine=True, prior=None, prior_min=2.0):
+        """Best correlation (−1..1), unit orientation (N, 3) and refined (y, x) at points.
+
+        ``prior`` (N,) int64: an orientation index per point (-1: none) whose
+        neighbourhood is searched instead of the whole set, unless its best
+        correlation is below ``prior_min`` (−1..1). Returns also the index of
+        the best orientation when ``prior`` is given.
+        """
         n = len(z)
         c = np.empty(n, np.float64)
         d = np.empty(n, np.int64)
@@ -344,7 +407,8 @@ class _Engine:
         dx = np.zeros(n, np.float64)
         o = self.orient
         if n == 0:
-            return c, np.zeros((0, 3)), np.asarray(y, np.float64), np.asarray(x, np.float64)
+            out = (c, np.zeros((0, 3)), np.asarray(y, np.float64), np.asarray(x, np.float64))
+            return out if prior is None else out + (d,)
         z = np.ascontiguousarray(z, np.int64)
         y = np.ascontiguousarray(y, np.float64)
         x = np.ascontiguousarray(x, np.float64)
@@ -356,11 +420,14 @@ class _Engine:
         else:
             tx = np.zeros(n)
             ty = np.zeros(n)
-            K._corr_sheared(M, z, y, x, self.tx, self.ty, self.kk, self.kstep, o.coarse, o.nb_start,
+            K._corr_sheared(M, self.face_constants(*M.shape[2:]), self.kt.shape[0] // 2, self.t2_table, z, y, x, self.tx, self.ty, self.kk, self.kstep, o.coarse, o.nb_start,
                             o.nb_idx, self.n1, self.st1, self.st21, bool(refine), self.dstep,
-                            c, d, dy, dx, tx, ty)
+                            np.full(n, -1, np.int64) if prior is None else np.ascontiguousarray(prior, np.int64),
+                            self.pnb_start, self.pnb_idx, float(prior_min), c, d, dy, dx, tx, ty)
             dirs = np.column_stack([tx, ty, np.ones(n)])
             dirs /= np.linalg.norm(dirs, axis=1)[:, None]
+        if prior is not None:
+            return c, dirs, y + dy, x + dx, d
         return c, dirs, y + dy, x + dx
 
 

@@ -44,18 +44,41 @@ def _pearson(sti, si, si2, n, st, st2):
     return c
 
 
+#: least share of the mask cylinder inside the volume for a correlation at an x-y face
+MIN_INSIDE = 0.4
+
+
 @njit(cache=True, fastmath=_FAST, error_model="numpy")
-def _sheared_one(M, z, y, x, tx, ty, K, kstep, n1, st1, st21):
+def _sheared_one(M, G, R, T2, z, y, x, tx, ty, K, kstep, n1, st1, st21):
     """Correlation of the sheared template (axis through (z, y, x), shift (tx, ty) per slice).
 
-    M : (3, Z, Y, X) float32 packed maps (A, B, Q); slices z−K..z+K every
-    ``kstep`` are summed (bilinear in-slice interpolation, clamped at the faces).
+    M : (3, Z, Y, X) float32 packed maps (A, B, Q) of the zero-padded slices;
+    slices z−K..z+K every ``kstep`` are summed (bilinear in-slice interpolation,
+    clamped at the faces). G : (3, Y, X) float32 the template constants Σm, Σmt,
+    Σmt²/m over the part of the disc inside the slice; R : disc radius (voxels).
+    Where the disc stays ≥ R from the x-y faces the constants are n1, st1,
+    st21; nearer, the template is clipped to the volume and renormalised with
+    G (fibres cut by a face), and the score is 0 when less than
+    :data:`MIN_INSIDE` of the mask lies inside. T2 : (S+1, S+1) float64
+    Σ(m·t)²/m of the template as bilinear interpolation at in-slice fraction
+    (fy, fx) = (a/S, b/S) makes it: the interpolated sums are those of a
+    mixture of the four shifted templates, whose Σmt²/m is smaller than the
+    single template's; the correlation uses it (otherwise off-grid points of
+    fibres only a few voxels wide score much lower).
     """
     nz, ny, nx = M.shape[1], M.shape[2], M.shape[3]
     sa = 0.0
     sb = 0.0
     sq = 0.0
+    gn = 0.0
+    gt = 0.0
+    gt2 = 0.0
+    t2 = 0.0
+    S = T2.shape[0] - 1
     cnt = 0
+    sy = abs(ty) * K
+    sx = abs(tx) * K
+    edge = y - sy < R or y + sy > ny - 1 - R or x - sx < R or x + sx > nx - 1 - R
     k = -K
     while k <= K:
         zz = z + k
@@ -83,11 +106,20 @@ def _sheared_one(M, z, y, x, tx, ty, K, kstep, n1, st1, st21):
             sa += w00 * M[0, zz, y0, x0] + w01 * M[0, zz, y0, x1] + w10 * M[0, zz, y1, x0] + w11 * M[0, zz, y1, x1]
             sb += w00 * M[1, zz, y0, x0] + w01 * M[1, zz, y0, x1] + w10 * M[1, zz, y1, x0] + w11 * M[1, zz, y1, x1]
             sq += w00 * M[2, zz, y0, x0] + w01 * M[2, zz, y0, x1] + w10 * M[2, zz, y1, x0] + w11 * M[2, zz, y1, x1]
+            t2 += T2[int(fy * S + 0.5), int(fx * S + 0.5)]
+            if edge:
+                gn += w00 * G[0, y0, x0] + w01 * G[0, y0, x1] + w10 * G[0, y1, x0] + w11 * G[0, y1, x1]
+                gt += w00 * G[1, y0, x0] + w01 * G[1, y0, x1] + w10 * G[1, y1, x0] + w11 * G[1, y1, x1]
+                gt2 += w00 * G[2, y0, x0] + w01 * G[2, y0, x1] + w10 * G[2, y1, x0] + w11 * G[2, y1, x1]
             cnt += 1
         k += kstep
     if cnt == 0:
         return 0.0
-    return _pearson(sa, sb, sq, cnt * n1, cnt * st1, cnt * st21)
+    if edge:
+        if gn < MIN_INSIDE * cnt * n1:
+            return 0.0
+        return _pearson(sa, sb, sq, gn, gt, gt2)
+    return _pearson(sa, sb, sq, cnt * n1, cnt * st1, t2)
 
 
 @njit(cache=True)
@@ -104,11 +136,14 @@ def _parab(cm, c0, cp, h):
 
 
 @njit(parallel=True, cache=True, fastmath=_FAST, error_model="numpy")
-def _corr_sheared(M, pz, py, px, tx, ty, kk, kstep, coarse, nb_start, nb_idx,
-                  n1, st1, st21, refine, dstep, out_c, out_d, out_dy, out_dx, out_tx, out_ty):
+def _corr_sheared(M, G, R, T2, pz, py, px, tx, ty, kk, kstep, coarse, nb_start, nb_idx,
+                  n1, st1, st21, refine, dstep, prior, pnb_start, pnb_idx, prior_min,
+                  out_c, out_d, out_dy, out_dx, out_tx, out_ty):
     """Best orientation per point on the sheared-disc-stack template.
 
-    M : (3, Z, Y, X) float32 packed per-slice disc-filter maps (A, B, Q).
+    M : (3, Z, Y, X) float32 packed per-slice disc-filter maps (A, B, Q);
+    G, R, T2 : in-slice template constants, disc radius and the interpolated
+    template's Σmt²/m table (see :func:`_sheared_one`).
     pz : (N,) int64 slice; py, px : (N,) float64 in-slice position (voxels).
     tx, ty : (D,) float64 shift per slice of each orientation; kk : (D,) int64
     half-length in slices; kstep : slice stride of the sum. coarse : (Dc,)
@@ -119,7 +154,11 @@ def _corr_sheared(M, pz, py, px, tx, ty, kk, kstep, coarse, nb_start, nb_idx,
     centre) and at ±dstep in the shifts tx, ty (sub-sampling orientation).
     Outputs: out_c (N,) correlation in [-1, 1]; out_d (N,) orientation index;
     out_dy, out_dx (N,) sub-voxel shift of the peak; out_tx, out_ty (N,)
-    refined shifts per slice. With a neighbour list the coarse orientations are
+    refined shifts per slice. prior : (N,) int64 orientation index known for the
+    point (the best one of the same fibre a slice away) or -1; with a prior only
+    the orientations ``pnb_idx[pnb_start[p]:pnb_start[p+1]]`` near it are
+    evaluated, and the full search runs when their best is below ``prior_min``.
+    With a neighbour list the coarse orientations are
     ranked on every second summed slice (stride 2·kstep) and the best one rescored
     at kstep. Cost O(N · (Dc/2 + neighbours + 11) · 2K / kstep).
     """
@@ -133,24 +172,36 @@ def _corr_sheared(M, pz, py, px, tx, ty, kk, kstep, coarse, nb_start, nb_idx,
         y = py[i]
         x = px[i]
         two_stage = nb_start.shape[0] > 1
-        # coarse stage on every second summed slice (ranking only), then rescored at full stride
-        ks = 2 * kstep if two_stage else kstep
-        for a in range(ncoarse):
-            d = coarse[a]
-            c = _sheared_one(M, z, y, x, tx[d], ty[d], kk[d], ks, n1, st1, st21)
-            if c > best:
-                best = c
-                bi = d
-                bc = a
-        if two_stage and bi >= 0:
-            best = _sheared_one(M, z, y, x, tx[bi], ty[bi], kk[bi], kstep, n1, st1, st21)
-        if two_stage:
-            for b in range(nb_start[bc], nb_start[bc + 1]):
-                d = nb_idx[b]
-                c = _sheared_one(M, z, y, x, tx[d], ty[d], kk[d], kstep, n1, st1, st21)
+        pr = prior[i]
+        if pr >= 0:
+            for b in range(pnb_start[pr], pnb_start[pr + 1]):
+                d = pnb_idx[b]
+                c = _sheared_one(M, G, R, T2, z, y, x, tx[d], ty[d], kk[d], kstep, n1, st1, st21)
                 if c > best:
                     best = c
                     bi = d
+            if best < prior_min:  # the prior does not fit (another fibre, a bend): full search
+                best = -2.0
+                bi = -1
+        if bi < 0:
+            # coarse stage on every second summed slice (ranking only), then rescored at full stride
+            ks = 2 * kstep if two_stage else kstep
+            for a in range(ncoarse):
+                d = coarse[a]
+                c = _sheared_one(M, G, R, T2, z, y, x, tx[d], ty[d], kk[d], ks, n1, st1, st21)
+                if c > best:
+                    best = c
+                    bi = d
+                    bc = a
+            if two_stage and bi >= 0:
+                best = _sheared_one(M, G, R, T2, z, y, x, tx[bi], ty[bi], kk[bi], kstep, n1, st1, st21)
+            if two_stage:
+                for b in range(nb_start[bc], nb_start[bc + 1]):
+                    d = nb_idx[b]
+                    c = _sheared_one(M, G, R, T2, z, y, x, tx[d], ty[d], kk[d], kstep, n1, st1, st21)
+                    if c > best:
+                        best = c
+                        bi = d
         out_d[i] = bi
         out_dy[i] = 0.0
         out_dx[i] = 0.0
@@ -164,14 +215,14 @@ def _corr_sheared(M, pz, py, px, tx, ty, kk, kstep, coarse, nb_start, nb_idx,
         K = kk[bi]
         if refine:
             # orientation: parabola in tx and ty
-            cm = _sheared_one(M, z, y, x, btx - dstep, bty, K, kstep, n1, st1, st21)
-            cp = _sheared_one(M, z, y, x, btx + dstep, bty, K, kstep, n1, st1, st21)
+            cm = _sheared_one(M, G, R, T2, z, y, x, btx - dstep, bty, K, kstep, n1, st1, st21)
+            cp = _sheared_one(M, G, R, T2, z, y, x, btx + dstep, bty, K, kstep, n1, st1, st21)
             btx += _parab(cm, best, cp, dstep)
-            cm = _sheared_one(M, z, y, x, btx, bty - dstep, K, kstep, n1, st1, st21)
-            cp = _sheared_one(M, z, y, x, btx, bty + dstep, K, kstep, n1, st1, st21)
-            c0 = _sheared_one(M, z, y, x, btx, bty, K, kstep, n1, st1, st21)
+            cm = _sheared_one(M, G, R, T2, z, y, x, btx, bty - dstep, K, kstep, n1, st1, st21)
+            cp = _sheared_one(M, G, R, T2, z, y, x, btx, bty + dstep, K, kstep, n1, st1, st21)
+            c0 = _sheared_one(M, G, R, T2, z, y, x, btx, bty, K, kstep, n1, st1, st21)
             bty += _parab(cm, c0, cp, dstep)
-            c0 = _sheared_one(M, z, y, x, btx, bty, K, kstep, n1, st1, st21)
+            c0 = _sheared_one(M, G, R, T2, z, y, x, btx, bty, K, kstep, n1, st1, st21)
             if c0 > best:
                 best = c0
             else:
@@ -179,10 +230,10 @@ def _corr_sheared(M, pz, py, px, tx, ty, kk, kstep, coarse, nb_start, nb_idx,
                 bty = ty[bi]
             # centre: parabola in x and y
             h = 0.5
-            cxm = _sheared_one(M, z, y, x - h, btx, bty, K, kstep, n1, st1, st21)
-            cxp = _sheared_one(M, z, y, x + h, btx, bty, K, kstep, n1, st1, st21)
-            cym = _sheared_one(M, z, y - h, x, btx, bty, K, kstep, n1, st1, st21)
-            cyp = _sheared_one(M, z, y + h, x, btx, bty, K, kstep, n1, st1, st21)
+            cxm = _sheared_one(M, G, R, T2, z, y, x - h, btx, bty, K, kstep, n1, st1, st21)
+            cxp = _sheared_one(M, G, R, T2, z, y, x + h, btx, bty, K, kstep, n1, st1, st21)
+            cym = _sheared_one(M, G, R, T2, z, y - h, x, btx, bty, K, kstep, n1, st1, st21)
+            cyp = _sheared_one(M, G, R, T2, z, y + h, x, btx, bty, K, kstep, n1, st1, st21)
             out_dx[i] = _parab(cxm, best, cxp, h)
             out_dy[i] = _parab(cym, best, cyp, h)
         out_c[i] = best
@@ -270,16 +321,28 @@ def _corr_direct(V, pz, py, px, offs, tw, ww, coarse, nb_start, nb_idx, out_c, o
         out_d[i] = bi
 
 
+@njit(cache=True, inline="always", fastmath=_FAST, error_model="numpy")
+def _face_pearson(sa, sb, sq, cnt, g0, g1, g2, gmin):
+    """Correlation with the per-slice sums g0, g1, g2 of the clipped disc (0 below gmin inside)."""
+    if g0 < gmin:
+        return 0.0
+    return _pearson(sa, sb, sq, cnt * g0, cnt * g1, cnt * g2)
+
+
 @njit(parallel=True, cache=True, fastmath=_FAST, error_model="numpy")
-def _axial_corr(M, w, n1, st1, st21, out):
+def _axial_corr(M, G, R, n1, st1, st21, w, out):
     """Correlation of a z-aligned cylinder of ``w`` slices (odd) centred at every voxel.
 
-    M : (3, Z, Y, X) maps; out : (Z, Y, X) float32. Near the z faces the
-    cylinder is truncated to the slices present. Running sums along z, one
+    M : (3, Z, Y, X) maps; G : (3, Y, X) in-slice template constants (Σm, Σmt,
+    Σmt²/m of the disc clipped to the slice), read within the disc radius R of
+    the x-y faces (n1, st1, st21 elsewhere); out : (Z, Y, X) float32. Near the
+    z faces the cylinder is truncated to the slices present, near the x-y faces
+    the disc is clipped (0 where less than :data:`MIN_INSIDE` of it is inside). Running sums along z, one
     image row at a time (contiguous in x): O(voxels).
     """
     Z, Y, X = M.shape[1], M.shape[2], M.shape[3]
     h = w // 2
+    gmin = MIN_INSIDE * n1
     for y in prange(Y):
         sa = np.zeros(X)
         sb = np.zeros(X)
@@ -306,5 +369,20 @@ def _axial_corr(M, w, n1, st1, st21, out):
                     sb[x] -= M[1, rem, y, x]
                     sq[x] -= M[2, rem, y, x]
                 cnt -= 1
-            for x in range(X):
-                out[z, y, x] = _pearson(sa[x], sb[x], sq[x], cnt * n1, cnt * st1, cnt * st21)
+            # interior columns with the constants (a branch-free, vectorisable loop), the
+            # columns and rows within R of a face with the clipped disc's sums
+            if y < R or y >= Y - R or 2 * R > X:
+                xa = X
+                xb = X
+            else:
+                xa = R
+                xb = X - R
+            cn = cnt * n1
+            ct = cnt * st1
+            ct2 = cnt * st21
+            for x in range(xa, xb):
+                out[z, y, x] = _pearson(sa[x], sb[x], sq[x], cn, ct, ct2)
+            for x in range(0, xa):
+                out[z, y, x] = _face_pearson(sa[x], sb[x], sq[x], cnt, G[0, y, x], G[1, y, x], G[2, y, x], gmin)
+            for x in range(xb, X):
+                out[z, y, x] = _face_pearson(sa[x], sb[x], sq[x], cnt, G[0, y, x], G[1, y, x], G[2, y, x], gmin)

@@ -69,13 +69,20 @@ class TrackParams:
         ``"dense"``: at every voxel (XFiber's exhaustive map; slow).
     orientation_search : {"coarse-to-fine", "exhaustive"}
         ``"coarse-to-fine"`` (default) evaluates a set twice as coarse and then the
-        orientations of the full set within 1.5 × the sampling of its best;
-        ``"exhaustive"`` evaluates every orientation of the set (same accuracy
-        on the ring-spun phantom, ~1.3× the CPU time; see benchmarks/bench_track.py).
+        orientations of the full set within 1.5 × the sampling of its best, on
+        every third slice; between them a candidate continuing a fibre of the
+        adjacent key slice searches only near that fibre's orientation;
+        ``"exhaustive"`` evaluates every orientation of the set at every
+        candidate (same accuracy on the ring-spun phantom, more CPU time; see
+        benchmarks/bench_track.py part A).
     max_gap_um : float
         A step of the trace may not cross more than this length of fibre
         without candidate centres (so a line stops at a fibre end instead of
-        jumping to the next staple fibre on the same path).
+        jumping to the next staple fibre on the same path); at least one
+        slice. Staple fibres following each other in a yarn lane can be
+        nearly collinear with only a few μm of dark axis between their
+        (rounded) tips: 2.5 μm separates them on the phantoms (bench part F)
+        while still bridging single-slice drop-outs of the candidates.
     centreline_window_um : float
         Length of the local quadratic fit that smooths each traced line into
         the output centreline (0: raw per-slice points).
@@ -99,7 +106,7 @@ class TrackParams:
     candidates: str = "slice-peaks"
     orientation_search: str = "coarse-to-fine"
     centreline_window_um: float = 20.0
-    max_gap_um: float = 6.0
+    max_gap_um: float = 2.5
 
     def __post_init__(self) -> None:
         for f in fields(self):

@@ -26,6 +26,10 @@ __all__ = ["track_fibres", "TrackResult", "TrackWarning"]
 logger = logging.getLogger(__name__)
 
 
+#: below this many voxels per fibre diameter the tracker suggests a lower seed threshold
+SMALL_FIBRE_VOX = 5.0
+
+
 class TrackWarning(UserWarning):
     """Something about the data or parameters the user should know (tracking still ran)."""
 
@@ -180,7 +184,7 @@ def track_fibres(
               alpha=math.radians(params.search_cone_angle_deg),
               min_step=params.min_step_pct / 100.0 * L, md=params.min_distance_um / vs,
               rc=params.outer_radius_um / vs, cdir=params.direction_coefficient,
-              minq=params.min_continuation_quality, max_gap=params.max_gap_um / vs,
+              minq=params.min_continuation_quality, max_gap=max(1.0, params.max_gap_um / vs),
               ext_max=int(math.ceil(0.5 * params.cylinder_length_um / vs)) + 2)
     chunks: dict[int, list] = {}
     tips: dict[int, np.ndarray] = {}
@@ -218,7 +222,7 @@ def track_fibres(
         else:
             by0, bx0 = 0, 0
         M = eng.maps(sm)  # also for the full hemisphere: the axial candidate filter needs them
-        zn, yn, xn, cn, on = _candidates(eng, sm, M, new_lo - d_lo, c_hi - d_lo)
+        zn, yn, xn, cn, on = _candidates(eng, sm, M, new_lo - d_lo, c_hi - d_lo, 0.5 * (bg_fg[0] + bg_fg[1]), d_lo)
         # radius at every candidate now, while its grey values are at hand
         rn = _radius_vox(sm, np.column_stack([xn, yn, zn.astype(np.float64)]), on, eng, bg_fg)
         del M, sm, data
@@ -333,6 +337,12 @@ def track_fibres(
                   f"{params.outer_radius_um:g}–{params.mask_radius_um:g} μm: check the voxel size "
                   f"({vs:g} μm; {vs * r_nom / r_data:.3g} μm would make them match) or set "
                   f"outer_radius_um/mask_radius_um to the fibres' radius")
+        d_vox = 2 * r_nom / vs
+        if d_vox < SMALL_FIBRE_VOX and params.min_seed_correlation > 70 and stats["seeds"] > 0:
+            _warn(out_warn, f"the fibres are only ~{d_vox:.1f} voxels across (template radius "
+                  f"{r_nom:g} μm at {vs:g} μm): their correlation is noisier and fibres touching "
+                  f"others may not reach min_seed_correlation={params.min_seed_correlation:g}; "
+                  f"min_seed_correlation=70 recovers them on the phantoms (benchmarks/bench_track.py part D)")
         if stats["seeds"] == 0:
             _warn(out_warn, f"no candidate reached min_seed_correlation={params.min_seed_correlation:g} "
                   f"(best correlation {stats['best_correlation']:.1f}): no lines traced; lower "
@@ -343,8 +353,16 @@ def track_fibres(
     return TrackResult(fibres, params, vs, shape, stats, out_warn)
 
 
-def _candidates(eng: _Engine, sm, M, lo: int, hi: int):
-    """Candidate centres in slices lo..hi of the slab: (z, y, x, C 0–100, orientation (N, 3))."""
+def _candidates(eng: _Engine, sm, M, lo: int, hi: int, level: float, z_offset: int = 0):
+    """Candidate centres in slices lo..hi of the slab: (z, y, x, C 0–100, orientation (N, 3)).
+
+    A fibre centre is brighter than ``level`` (half-way between background and
+    fibre): darker peaks — the axial filter's fading tail past a fibre end
+    (free ends, staple gaps) and the gaps between fibres, ~23 % of the peaks
+    on the ring-spun phantom — are dropped before the orientation search.
+    ``z_offset``: the slab's first slice in the volume (key slices of the
+    orientation search are global, so tracks do not depend on the slab size).
+    """
     p = eng.p
     Y, X = sm.shape[1:]
     if p.candidates == "dense":
@@ -359,11 +377,65 @@ def _candidates(eng: _Engine, sm, M, lo: int, hi: int):
     else:
         C0 = eng.axial_map(M)
         z, y, x = eng.peaks(C0, lo, hi, eng.cand_min)
-    c, dirs, y, x = eng.orient_at(sm, M, z, y, x, refine=True)
+    bright = _centre_grey(sm, z, y, x) >= level
+    z, y, x = z[bright], y[bright], x[bright]
+    if p.candidates == "dense" or eng.direct or p.orientation_search != "coarse-to-fine":
+        c, dirs, y, x = eng.orient_at(sm, M, z, y, x, refine=True)
+    else:
+        c, dirs, y, x = _orient_with_prior(eng, sm, M, z, y, x, z_offset)
     y = np.clip(y, 0, Y - 1)
     x = np.clip(x, 0, X - 1)
     c = np.clip(c, 0, 1) * 100.0
     return np.asarray(z, np.int64), y, x, c, dirs
+
+
+#: key slices of the orientation search (every third): the full search runs there, the slices
+#: between start from the orientation of the same fibre in the adjacent key slice
+_KEY = 3
+
+
+def _orient_with_prior(eng: _Engine, sm, M, z, y, x, z_offset: int = 0):
+    """Orientation search with the full set on every third slice, near a prior elsewhere.
+
+    A fibre's orientation changes little from slice to slice: a candidate next
+    to a key slice whose candidate, moved one slice along its orientation,
+    lies within one voxel, searches only the orientations within 1.5 × the
+    angular sampling of that one (and the full set when their best correlation
+    is below the minimum continuation quality). Same tracks as the full search
+    on the phantoms at ~60 % of its cost (benchmarks/bench_track.py).
+    """
+    n = len(z)
+    key = ((z + z_offset) % _KEY) == 0
+    c = np.empty(n)
+    dirs = np.empty((n, 3))
+    yo = np.empty(n)
+    xo = np.empty(n)
+    ki = np.flatnonzero(key)
+    c[ki], dirs[ki], yo[ki], xo[ki], d_key = eng.orient_at(sm, M, z[ki], y[ki], x[ki], refine=True,
+                                                           prior=np.full(len(ki), -1, np.int64))
+    oi = np.flatnonzero(~key)
+    prior = np.full(len(oi), -1, np.int64)
+    if len(ki) and len(oi):
+        tz = np.maximum(dirs[ki, 2], 1e-6)
+        sx, sy = dirs[ki, 0] / tz, dirs[ki, 1] / tz
+        # key candidates moved one slice up and one slice down along their orientation
+        pts = np.concatenate([np.column_stack([xo[ki] + s * sx, yo[ki] + s * sy, (z[ki] + s) * 1e3])
+                              for s in (1.0, -1.0)])
+        src = np.concatenate([d_key, d_key])
+        tree = cKDTree(pts)
+        dist, j = tree.query(np.column_stack([x[oi], y[oi], z[oi] * 1e3]), distance_upper_bound=1.0)
+        ok = np.isfinite(dist)
+        prior[ok] = src[j[ok]]
+    c[oi], dirs[oi], yo[oi], xo[oi], _ = eng.orient_at(sm, M, z[oi], y[oi], x[oi], refine=True, prior=prior,
+                                                       prior_min=eng.cand_min)
+    return c, dirs, yo, xo
+
+
+def _centre_grey(sm: np.ndarray, z, y, x) -> np.ndarray:
+    """Smoothed grey value at in-slice sub-voxel points (bilinear; slice ``z`` as given)."""
+    if len(z) == 0:
+        return np.zeros(0)
+    return ndimage.map_coordinates(sm, np.vstack([np.asarray(z, np.float64), y, x]), order=1, mode="nearest")
 
 
 def _content_box(sm: np.ndarray, bg_fg, margin: int):

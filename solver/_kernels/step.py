@@ -24,7 +24,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .beam import FASTMATH, _beam_forces, _beam_forces_par, _gather, _gather_par
+from .beam import BLOCK, FASTMATH, _beam_forces_add, _beam_forces_add_range, _beam_forces_par, _gather_par
 
 FIX_T = 1
 FIX_R = 2
@@ -58,7 +58,7 @@ def _amplitude(kind, T, tr, t):
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _qexp_mul(wx, wy, wz, h, q, i):
-    """q[i] <- exp(h * w) * q[i] (unit quaternion), normalised."""
+    """q[i] <- exp(h * w) * q[i] (unit quaternion), renormalised."""
     ang = math.sqrt(wx * wx + wy * wy + wz * wz) * h
     ha = 0.5 * ang
     if ha < 0.02:
@@ -76,7 +76,9 @@ def _qexp_mul(wx, wy, wz, h, q, i):
     nx = c * qx + qw * dx + (dy * qz - dz * qy)
     ny = c * qy + qw * dy + (dz * qx - dx * qz)
     nz = c * qz + qw * dz + (dx * qy - dy * qx)
-    n = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+    # renormalise with one Newton step of 1/sqrt at |q|^2 = 1 (both factors are unit to
+    # round-off, so the residual is O(eps^2); no sqrt or division)
+    n = 1.5 - 0.5 * (nw * nw + nx * nx + ny * ny + nz * nz)
     q[i, 0] = nw * n
     q[i, 1] = nx * n
     q[i, 2] = ny * n
@@ -99,23 +101,23 @@ def _add_loads(t, f, m, ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, am
 
 
 @njit(cache=True)
-def _compute_forces_ser(t, x, q, el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue, ptr, idx, f, m,
+def _compute_forces_ser(t, x, q, el, C, fe, me, nloc, mloc, ue, ptr, idx, f, m, G, O,
                     ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, amp_val):
-    """Internal (elastic) forces plus nodal loads at time t into f, m (overwritten)."""
-    _beam_forces(x, q, el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue)
-    _gather(ptr, idx, fe, me, f, m)
+    """Internal (elastic) forces plus nodal loads at time t into f, m (overwritten); fe, me unused,
+    G, O: scratch (11 * BLOCK), (16 * BLOCK)."""
+    _beam_forces_add(x, q, el, C, nloc, mloc, ue, f, m, G, O)
     _add_loads(t, f, m, ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, amp_val)
 
 @njit(cache=True)
-def _compute_forces_par(t, x, q, el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue, ptr, idx, f, m,
+def _compute_forces_par(t, x, q, el, C, fe, me, nloc, mloc, ue, ptr, idx, f, m, G, O,
                     ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, amp_val):
-    """Parallel: internal (elastic) forces plus nodal loads at time t into f, m (overwritten)."""
-    _beam_forces_par(x, q, el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue)
+    """Parallel: internal (elastic) forces plus nodal loads at time t into f, m (overwritten); G, O unused."""
+    _beam_forces_par(x, q, el, C, fe, me, nloc, mloc, ue)
     _gather_par(ptr, idx, fe, me, f, m)
     _add_loads(t, f, m, ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, amp_val)
 
 @njit(cache=True, parallel=True)
-def _advance_nodes_par(dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot, fix, acc):
+def _advance_nodes_par(dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot, imass, ijrot, fix, acc):
     """Parallel version of :func:`_advance_nodes`."""
     n = x.shape[0]
     nch = 64
@@ -127,7 +129,8 @@ def _advance_nodes_par(dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, mass
         i0 = c * size
         i1 = min(n, i0 + size)
         if i0 < i1:
-            a, b, cc = _advance_range(i0, i1, dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot, fix)
+            a, b, cc = _advance_range(i0, i1, dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot,
+                                      imass, ijrot, fix)
             ke += a
             dd += b
             dtail += cc
@@ -137,22 +140,24 @@ def _advance_nodes_par(dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, mass
 
 
 @njit(cache=True)
-def _advance_nodes(dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot, fix, acc):
+def _advance_nodes(dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot, imass, ijrot, fix, acc):
     """Leap-frog update of the nodes not driven by reference points; energy increments into acc."""
-    ke, dd, dtail = _advance_range(0, x.shape[0], dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot, fix)
+    ke, dd, dtail = _advance_range(0, x.shape[0], dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot,
+                                   imass, ijrot, fix)
     acc[2] += dd
     acc[3] = dtail
     acc[4] = ke
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")
-def _advance_range(i0, i1, dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot, fix):
+def _advance_range(i0, i1, dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot, imass, ijrot, fix):
     c1 = 1.0 - 0.5 * damp * dtv
     c2 = 1.0 / (1.0 + 0.5 * damp * dtv)
     ke = 0.0
     dd = 0.0
     dtail = 0.0
     filt = alpha != 0.0  # alpha = 0: vref stays as it is (no store)
+    dh = damp * dtv
     for i in range(i0, i1):
         fl = fix[i]
         if fl & 4:
@@ -163,35 +168,47 @@ def _advance_range(i0, i1, dtv, dtx, damp, alpha, vref, wref, x, v, q, w, f, m, 
             for d in range(3):
                 v[i, d] = 0.0
         else:
-            im = dtv / mi
+            im = dtv * imass[i]
+            k = 0.0
+            s1 = 0.0
+            s2 = 0.0
             for d in range(3):
                 vo = v[i, d]
                 vr = vref[i, d]
-                vn = (c1 * vo + im * f[i, d] + damp * dtv * vr) * c2
+                vn = (c1 * vo + im * f[i, d] + dh * vr) * c2
                 vb = 0.5 * (vo + vn)
-                ke += 0.5 * mi * vo * vn
-                dd += dtv * damp * mi * (vb - vr) * vb
-                dtail += 0.5 * dtv * damp * mi * (vb - vr) * vn
+                k += vo * vn
+                s1 += (vb - vr) * vb
+                s2 += (vb - vr) * vn
                 if filt:
                     vref[i, d] = vr + alpha * (vn - vr)
                 v[i, d] = vn
                 x[i, d] += dtx * vn
+            ke += 0.5 * mi * k
+            dd += dh * mi * s1
+            dtail += 0.5 * dh * mi * s2
         if fl & 2:
             for d in range(3):
                 w[i, d] = 0.0
         else:
-            ij = dtv / ji
+            ij = dtv * ijrot[i]
+            k = 0.0
+            s1 = 0.0
+            s2 = 0.0
             for d in range(3):
                 wo = w[i, d]
                 wr = wref[i, d]
-                wn = (c1 * wo + ij * m[i, d] + damp * dtv * wr) * c2
+                wn = (c1 * wo + ij * m[i, d] + dh * wr) * c2
                 wb = 0.5 * (wo + wn)
-                ke += 0.5 * ji * wo * wn
-                dd += dtv * damp * ji * (wb - wr) * wb
-                dtail += 0.5 * dtv * damp * ji * (wb - wr) * wn
+                k += wo * wn
+                s1 += (wb - wr) * wb
+                s2 += (wb - wr) * wn
                 if filt:
                     wref[i, d] = wr + alpha * (wn - wr)
                 w[i, d] = wn
+            ke += 0.5 * ji * k
+            dd += dh * ji * s1
+            dtail += 0.5 * dh * ji * s2
             _qexp_mul(w[i, 0], w[i, 1], w[i, 2], dtx, q, i)
     return ke, dd, dtail
 
@@ -336,8 +353,9 @@ def _load_work(t, dtv, v, w, vprev, wprev, ld_node, ld_F, ld_M, ld_amp, amp_kind
 
 
 @njit(cache=True)
-def _run_steps_ser(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, mass, jrot, fix, vprev, wprev, f, m,
-               el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue, ptr, idx,
+def _run_steps_ser(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, mass, jrot, imass, ijrot, fix, vprev,
+                   wprev, f, m,
+               el, C, fe, me, nloc, mloc, ue, ptr, idx, G, O,
                ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, amp_val,
                rp_ptr, rp_nodes, rp_r0, rp_c0, rp_vec, rp_amp, rp_free, rp_c, rp_V, rp_q, rp_W, rp_react,
                rp_pyoff, acc, t_stop):
@@ -351,11 +369,11 @@ def _run_steps_ser(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, mas
     for s in range(nsteps):
         if t >= t_stop:
             break
-        _compute_forces_ser(t, x, q, el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue, ptr, idx, f, m,
+        _compute_forces_ser(t, x, q, el, C, fe, me, nloc, mloc, ue, ptr, idx, f, m, G, O,
                         ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, amp_val)
         acc[1] = 0.0
         _save_load_velocities(ld_node, v, w, vprev, wprev)
-        _advance_nodes(dtv, dt, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot, fix, acc)
+        _advance_nodes(dtv, dt, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot, imass, ijrot, fix, acc)
         _advance_rps(t, dtv, dt, x, v, q, w, f, m, mass, jrot, rp_ptr, rp_nodes, rp_r0, rp_c0, rp_vec,
                      rp_amp, rp_free, rp_c, rp_V, rp_q, rp_W, rp_react, rp_pyoff, amp_kind, amp_T, amp_tr, acc)
         _load_work(t, dtv, v, w, vprev, wprev, ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr,
@@ -369,8 +387,9 @@ def _run_steps_ser(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, mas
 
 
 @njit(cache=True)
-def _run_steps_par(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, mass, jrot, fix, vprev, wprev, f, m,
-               el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue, ptr, idx,
+def _run_steps_par(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, mass, jrot, imass, ijrot, fix, vprev,
+                   wprev, f, m,
+               el, C, fe, me, nloc, mloc, ue, ptr, idx, G, O,
                ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, amp_val,
                rp_ptr, rp_nodes, rp_r0, rp_c0, rp_vec, rp_amp, rp_free, rp_c, rp_V, rp_q, rp_W, rp_react,
                rp_pyoff, acc, t_stop):
@@ -384,11 +403,11 @@ def _run_steps_par(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, mas
     for s in range(nsteps):
         if t >= t_stop:
             break
-        _compute_forces_par(t, x, q, el, L0, lam0, cg, ck, fe, me, nloc, mloc, ue, ptr, idx, f, m,
+        _compute_forces_par(t, x, q, el, C, fe, me, nloc, mloc, ue, ptr, idx, f, m, G, O,
                         ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, amp_val)
         acc[1] = 0.0
         _save_load_velocities(ld_node, v, w, vprev, wprev)
-        _advance_nodes_par(dtv, dt, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot, fix, acc)
+        _advance_nodes_par(dtv, dt, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot, imass, ijrot, fix, acc)
         _advance_rps(t, dtv, dt, x, v, q, w, f, m, mass, jrot, rp_ptr, rp_nodes, rp_r0, rp_c0, rp_vec,
                      rp_amp, rp_free, rp_c, rp_V, rp_q, rp_W, rp_react, rp_pyoff, amp_kind, amp_T, amp_tr, acc)
         _load_work(t, dtv, v, w, vprev, wprev, ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr,
@@ -399,3 +418,68 @@ def _run_steps_par(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, mas
         if not math.isfinite(acc[4]):
             break
     return n_done
+
+
+@njit(cache=True, parallel=True)
+def _run_steps_parts(nsteps, t, dt, dtv0, damp, alpha, vref, wref, x, v, q, w, mass, jrot, imass, ijrot, fix, vprev,
+                     wprev, f, m,
+                     el, C, nloc, mloc, ue, ld_node, ld_F, ld_M, ld_amp, amp_kind, amp_T, amp_tr, amp_val,
+                     part_e, part_n, part_ld, acc, t_stop):
+    """Independent parts over threads, each for all the steps (one thread barrier per call).
+
+    Part k owns the elements part_e[k]..part_e[k+1]-1, the nodes part_n[k]..part_n[k+1]-1
+    and the loads part_ld[k]..part_ld[k+1]-1 (loads sorted by node); no element or load of
+    one part touches another part's nodes, and there are no reference points. Same steps,
+    arithmetic and energy bookkeeping as :func:`_run_steps_ser` (energy sums in another
+    order), but no early stop on non-finite values (the caller's checks catch them).
+    Returns the number of steps taken.
+    """
+    n_do = 0
+    tt = t
+    for s in range(nsteps):
+        if tt >= t_stop:
+            break
+        tt += dt
+        n_do += 1
+    nparts = part_e.shape[0] - 1
+    wext = 0.0
+    wtail = 0.0
+    dsum = 0.0
+    dtail = 0.0
+    ke = 0.0
+    for k in prange(nparts):
+        e0, e1 = part_e[k], part_e[k + 1]
+        n0, n1 = part_n[k], part_n[k + 1]
+        l0, l1 = part_ld[k], part_ld[k + 1]
+        G = np.empty(11 * BLOCK)
+        O = np.empty(16 * BLOCK)
+        a = np.zeros(5)
+        tk = t
+        dtv = dtv0
+        for s in range(n_do):
+            _beam_forces_add_range(e0, e1, n0, n1, x, q, el, C, nloc, mloc, ue, f, m, G, O)
+            _add_loads(tk, f, m, ld_node[l0:l1], ld_F[l0:l1], ld_M[l0:l1], ld_amp[l0:l1], amp_kind, amp_T, amp_tr,
+                       amp_val)
+            a[1] = 0.0
+            _save_load_velocities(ld_node[l0:l1], v, w, vprev, wprev)
+            kk, dd, dt_ = _advance_range(n0, n1, dtv, dt, damp, alpha, vref, wref, x, v, q, w, f, m, mass, jrot,
+                                         imass, ijrot, fix)
+            a[2] += dd
+            a[3] = dt_
+            a[4] = kk
+            _load_work(tk, dtv, v, w, vprev, wprev, ld_node[l0:l1], ld_F[l0:l1], ld_M[l0:l1], ld_amp[l0:l1], amp_kind,
+                       amp_T, amp_tr, amp_val, a)
+            tk += dt
+            dtv = dt
+        wext += a[0]
+        wtail += a[1]
+        dsum += a[2]
+        dtail += a[3]
+        ke += a[4]
+    if n_do > 0:
+        acc[0] += wext
+        acc[1] = wtail
+        acc[2] += dsum
+        acc[3] = dtail
+        acc[4] = ke
+    return n_do

@@ -151,21 +151,77 @@ def test_tiny_phantom_accuracy():
     assert full.precision >= 0.98, full
 
 
-@pytest.mark.parametrize("gap_vox", [7, 2])
-def test_fibre_touching_the_face(gap_vox):
+def test_narrow_fibre_off_grid_correlates_high():
+    """4 voxels per diameter, axis half a voxel off the grid: the interpolated template is accounted for."""
+    vs = 2.5
+    vol, truth = synthetic_yarn((40, 24, 24), vs, n_fibres=1, twist_per_mm=0.0, snr=np.inf, seed=0,
+                                yarn_radius_um=0.0, blur_um=0.5 * vs)
+    pts = truth[0].points_um[15:25]
+    assert np.allclose((pts[:, :2] / vs) % 1.0, 0.5)  # centred between voxels
+    c, _ = cylinder_correlation(vol, voxel_um=vs, points_um=pts)
+    assert np.all(c >= 95), c
+
+
+def test_small_fibres_4px_are_tracked():
+    from ct2fibre.phantom import make_phantom
+
+    vs = 2.5  # 10 μm fibres: 4 voxels per diameter
+    ph = make_phantom("tiny", seed=3, voxel_um=vs, n_slices=96, width_px=48, height_px=48, psf_sigma_px=0.7)
+    with pytest.warns(TrackWarning, match="min_seed_correlation=70"):
+        res = track_fibres(ph.volume, voxel_um=vs, params=TrackParams(min_length_um=50.0))
+    long_truth = [f for f in ph.fibres if f.curved_length_um >= 60.0]
+    s = score_tracks(res.fibres, long_truth)
+    assert s.recall >= 0.8 and s.rms_um <= 0.5 * vs, s
+    assert score_tracks(res.fibres, ph.fibres).precision >= 0.98
+    res = track_fibres(ph.volume, voxel_um=vs, params=TrackParams(min_length_um=50.0, min_seed_correlation=70.0))
+    s = score_tracks(res.fibres, long_truth)
+    assert s.recall >= 0.95 and s.rms_um <= 0.5 * vs, s
+
+
+def test_staple_ends_found_and_not_merged():
+    """Many free ends (100 μm staples): lines stop at each end instead of joining the next fibre."""
+    from ct2fibre.phantom import make_phantom
+
+    ph = make_phantom("tiny", seed=2, n_slices=160, staple_length_um=100.0)
+    res = track_fibres(ph.volume, voxel_um=ph.voxel_um, params=TrackParams(min_length_um=20.0))
+    truth = [f for f in ph.fibres if f.curved_length_um >= 20.0]
+    s = score_tracks(res.fibres, truth, bounds_um=((0, 100), (0, 100), (0, 160)))
+    assert s.free_ends >= 30, s
+    assert s.free_ends_found >= 0.9, s  # within 2 diameters
+    assert s.free_end_median_um <= 5.0, s  # the phantom's rounded cap reaches one radius past the end
+    assert s.merges <= 1 and s.recall >= 0.98, s
+
+
+def test_score_counts_fibres_cut_by_a_face():
+    from ct2fibre._shared.types import Fibre
+
+    z = np.linspace(0, 50, 11)
+    inner = Fibre(1, np.column_stack([np.full(11, 30.0), np.full(11, 30.0), z]), radius_um=np.full(11, 5.0))
+    cut = Fibre(2, np.column_stack([np.full(11, 2.0), np.full(11, 30.0), z]), radius_um=np.full(11, 5.0))
+    b = ((0, 60), (0, 60), (0, 50))
+    s = score_tracks([inner], [inner, cut], bounds_um=b)
+    assert s.n_face_cut == 1 and s.face_cut_recall == 0.0 and abs(s.recall - 0.5) < 0.02, s
+    s = score_tracks([inner, cut], [inner, cut], bounds_um=b)
+    assert s.n_face_cut == 1 and s.face_cut_recall == 1.0, s
+    outside = Fibre(3, np.column_stack([np.full(11, -3.0), np.full(11, 30.0), z]), radius_um=np.full(11, 5.0))
+    s = score_tracks([inner, cut], [inner, cut, outside], bounds_um=b)
+    assert s.n_face_cut == 2 and abs(s.outside_share - 1 / 3) < 0.02 and s.recall_inside == 1.0, s
+
+
+@pytest.mark.parametrize("gap_vox", [7, 4, 2, 0])
+def test_fibre_cut_by_the_face(gap_vox):
+    """Axis ``gap_vox`` voxels from x = 0 (radius 6 voxels): the template is clipped at the face."""
     vol, truth = synthetic_yarn((60, 40, 40), VOX, n_fibres=1, twist_per_mm=0.0, snr=8, seed=0,
                                 yarn_radius_um=0.0)
-    shift = int(round(truth[0].points_um[0, 0] / VOX)) - gap_vox  # fibre axis gap_vox voxels from x = 0
+    shift = int(round(truth[0].points_um[0, 0] / VOX)) - gap_vox
     vol = np.roll(vol, -shift, axis=2)
     vol[:, :, -shift:] = np.median(vol)
     truth[0].points_um[:, 0] -= shift * VOX
     res = track_fibres(vol, voxel_um=VOX, params=TrackParams(min_length_um=20))
-    if gap_vox * VOX >= 5.0:  # touching the face: tracked as usual
-        assert len(res.fibres) == 1
-        s = score_tracks(res.fibres, truth)
-        assert s.recall >= 0.95 and s.rms_um <= 0.5, s
-    else:  # cut by the face (known limit: the mirrored border lowers the correlation): no crash, no junk
-        assert len(res.fibres) <= 1
+    assert len(res.fibres) == 1
+    s = score_tracks(res.fibres, truth, bounds_um=_bounds(vol.shape, VOX))
+    assert s.recall >= 0.95 and s.rms_um <= 0.55 * VOX, s
+    assert s.n_face_cut == (1 if gap_vox * VOX <= 5.0 else 0), s
 
 
 class _Huge:
