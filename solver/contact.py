@@ -310,9 +310,10 @@ class BeamContact:
         their single minimum would hop between them. Scenes (tracked yarns, bundles) use
         ``"groups"``; the capstan-fibre verification case runs both.
     parallel : bool, optional
-        Run the pair kernel on numba threads (same results). Default: as the beam kernels,
-        from ``solver.integrate.PARALLEL_MIN_ELEMENTS`` elements (threads stall on the
-        shared, oversubscribed cores below that).
+        Run the pair kernel on numba threads (same results). Default: serial. On 2 idle
+        cores a 3 mm ring-spun yarn (57,537 elements) took 27.6 ms CPU (about 21 ms wall) per
+        step of pair forces in parallel against 18.4 ms serial: the pair loop is bound by
+        memory traffic and the per-thread scatter, so threads do not pay here.
     name : str, default "contact"
 
     Attributes
@@ -381,12 +382,7 @@ class BeamContact:
         """Set up arrays, stiffness and the first pair list; detect initial overclosures."""
         a = system_arrays(system)
         self._el = a["elements"]
-        if self.parallel is None:
-            from .integrate import PARALLEL_MIN_ELEMENTS
-
-            self._par = self._el.shape[0] >= PARALLEL_MIN_ELEMENTS
-        else:
-            self._par = self.parallel
+        self._par = bool(self.parallel)  # None: serial (see the class docstring)
         self._r = contact_radii(a["radius"], a["chain"], self.contact_radius)
         self._fibre = a["fibre"]
         self._s_lo = a["s_lo"]

@@ -79,14 +79,15 @@ class SolverInstability(RuntimeError):
 
 
 _TINY = 1e-300
-#: element count from which the kernels run in parallel threads (numba prange) by default.
-#: Independent fibres (no shared node, no reference point, no force provider) run over the
-#: threads for whole blocks of steps (one barrier per ``check_every`` steps); otherwise three
-#: barriers per step. benchmarks/bench_solver.py on the shared 2-core machine at load ~9:
-#: parallel/serial 0.54 at 1e3, 0.56 at 1e4, 0.82 at 1e5, 0.62 at 1e6 elements (the cores were
-#: oversubscribed, so a speed-up could not show); hence serial below 5e5 elements until it is
-#: re-measured on idle cores. ``parallel=True`` forces the threads.
-PARALLEL_MIN_ELEMENTS = 500_000
+#: element count from which the kernels run in parallel threads (numba prange) by default,
+#: for systems of independent fibres only (no shared node, no reference point, no force
+#: provider): those run over the threads for whole blocks of steps (one barrier per
+#: ``check_every`` steps). benchmarks/bench_solver.py on 2 idle cores (load 1.1): parallel/serial
+#: wall 1.69 at 1e3, 1.95 at 1e4, 1.90 at 1e5, 2.12 at 1e6 elements. Coupled systems (reference
+#: points, contact) would need three thread barriers per step: a 3 mm ring-spun yarn (57,537
+#: elements, reference points and contact) took 24 ms CPU per step of beams in parallel against
+#: 3.5 ms serial (wall/CPU 0.76), so they run serial unless ``parallel=True`` forces the threads.
+PARALLEL_MIN_ELEMENTS = 2_000
 
 
 class Simulation:
@@ -123,7 +124,8 @@ class Simulation:
     check_every : int
         Steps between checks (stable step, energy balance, NaN).
     parallel : bool, optional
-        Run the kernels on numba threads; default: from ``PARALLEL_MIN_ELEMENTS`` elements.
+        Run the kernels on numba threads; default: for independent fibres (no reference point,
+        no force provider) from ``PARALLEL_MIN_ELEMENTS`` elements, otherwise serial.
     dt_s : float, optional
         Force this time step (no stable-step control; the checks still watch the run).
     max_kinetic_ratio : float, optional
@@ -181,7 +183,7 @@ class Simulation:
 
         s = system
         E = s.n_elements
-        self._par = bool(E >= PARALLEL_MIN_ELEMENTS) if parallel is None else bool(parallel)
+        self._par = bool(parallel) if parallel is not None else False  # default decided below
         # element mass scaling
         self._ms_e = np.full(E, ms)
         dt1 = element_stable_dt(s, 1.0, self.rotary_inertia_scaling)
@@ -228,7 +230,12 @@ class Simulation:
         for p in self.providers:
             p.prepare(s, self.mass_kg)
         self._python_steps = bool(self.providers) or self._has_python_amp
-        self._parts = self._setup_parts() if self._par and not self._python_steps and not self._rps else None
+        independent = not self._python_steps and not self._rps
+        if parallel is None:  # threads only where they were measured to pay: independent fibres
+            self._par = independent and E >= PARALLEL_MIN_ELEMENTS
+        self._parts = self._setup_parts() if self._par and independent else None
+        if parallel is None and self._parts is None:
+            self._par = False
         # prescribed motion (a moving reference point): the quasi-static damping then acts on the
         # velocity relative to its low-pass filtered value; with loads only it is plain mass damping
         self._driven = any(not b.fixed for b in self._rps)

@@ -493,8 +493,9 @@ class OutputConfig:
 class SolverConfig:
     """``[solver]``: integrator options passed to :class:`solver.Simulation` (all optional).
 
-    ``threads``: ``"auto"`` (numba threads from ``solver.integrate.PARALLEL_MIN_ELEMENTS``
-    elements), ``"serial"`` or ``"parallel"``; on a shared machine ``"serial"`` avoids thread
+    ``threads``: ``"auto"`` (numba threads for independent fibres from
+    ``solver.integrate.PARALLEL_MIN_ELEMENTS`` elements, serial for coupled systems: there
+    they were measured not to pay), ``"serial"`` or ``"parallel"``; on a shared machine ``"serial"`` avoids thread
     contention. ``rotary_inertia_scaling`` (≥ 1, default 1) multiplies the nodal rotary inertia
     (:class:`solver.Simulation`): it raises the stable step when the shear–rotation or bending
     mode, not the axial one, limits it; the run's summary reports it.

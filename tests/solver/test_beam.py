@@ -250,3 +250,25 @@ def test_checkpoint_resume_reproduces_the_run():
     b.run(1e-6)
     np.testing.assert_array_equal(a.x, b.x)
     assert a.energies()["mean_out_of_balance"] == b.energies()["mean_out_of_balance"]
+
+
+def test_default_threads_only_for_independent_fibres():
+    # the default runs threads where bench_solver measured them to pay: independent fibres
+    # from PARALLEL_MIN_ELEMENTS elements; coupled systems (a reference point) stay serial
+    from solver.integrate import PARALLEL_MIN_ELEMENTS
+
+    nf = 4
+    ne = PARALLEL_MIN_ELEMENTS // nf
+    x = np.zeros((nf, ne + 1, 3))
+    x[:, :, 0] = np.arange(nf)[:, None] * 2e-5
+    x[:, :, 2] = np.linspace(0.0, ne * 1.5e-5, ne + 1)[None, :]
+    base = (np.arange(nf) * (ne + 1))[:, None]
+    e0 = (base + np.arange(ne)[None, :]).ravel()
+    s = BeamSystem.from_arrays(x.reshape(-1, 3), np.c_[e0, e0 + 1], R, MAT)
+    assert s.n_elements >= PARALLEL_MIN_ELEMENTS
+    free = Simulation(s, bcs=[FixedNodes(base.ravel())])
+    assert free._par and free._parts is not None
+    coupled = Simulation(s, bcs=[ReferencePoint(base.ravel(), fixed=True)])
+    assert not coupled._par
+    small = straight(30)
+    assert not Simulation(small, bcs=[FixedNodes([0])])._par
