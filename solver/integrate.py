@@ -230,6 +230,7 @@ class Simulation:
         for p in self.providers:
             p.prepare(s, self.mass_kg)
         self._python_steps = bool(self.providers) or self._has_python_amp
+        self._prov_keys = None  # providers' energy keys (filled on the first check)
         independent = not self._python_steps and not self._rps
         if parallel is None:  # threads only where they were measured to pay: independent fibres
             self._par = independent and E >= PARALLEL_MIN_ELEMENTS
@@ -631,7 +632,11 @@ class Simulation:
         if judged and e["energy_balance_error"] > self.energy_tolerance:
             self._raise(f"energy balance error {e['energy_balance_error']:.3g} above tolerance "
                         f"{self.energy_tolerance:.3g}")
-        supplied = abs(e["external_work_J"]) + abs(self._W0)
+        # energy supplied: work of reference points and loads, initial energy, and what providers
+        # put in (their stores and sinks are >= 0; a negative entry, such as a moving wall's or
+        # shear frame's "_motion_J" = minus its work on the fibres, is energy supplied)
+        supplied = abs(e["external_work_J"]) + abs(self._W0) + sum(
+            -e[k] for k in self._provider_keys() if e[k] < 0.0)
         if judged and e["kinetic_J"] > 2.0 * max(supplied, e["internal_J"]) + self._energy_floor:
             self._raise(f"kinetic energy {e['kinetic_J']:.3g} J runs away (more than twice the energy supplied, "
                         f"{supplied:.3g} J)")
@@ -766,6 +771,11 @@ class Simulation:
         self.complete = False
         self.stop_reason = msg
         raise SolverInstability(msg, suggested_dt_s=sug, t=self.t, n_steps=self.n_steps)
+
+    def _provider_keys(self) -> list[str]:
+        if self._prov_keys is None:
+            self._prov_keys = [k for p in self.providers for k in p.energies()]
+        return self._prov_keys
 
     # ------------------------------------------------------------------ outputs
     def energies(self) -> dict[str, float]:

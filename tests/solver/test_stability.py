@@ -207,3 +207,52 @@ def test_runaway_kinetic_energy_stops():
         sim.run(5e-6, n_records=10)
     assert "a provider or a boundary condition may inject energy" in ei.value.diagnosis
     assert_history_sane(ei.value.history)
+
+
+class _Push:
+    """A provider that pushes every node along x with a constant force and books its work
+    as a negative ``_motion_J`` entry (the convention of moving walls and the shear frame)."""
+
+    name = "push"
+
+    def __init__(self, force_N):
+        self.force_N = force_N
+        self._work = 0.0
+        self._x_prev = None
+
+    def prepare(self, system, node_mass_kg):
+        self._x_prev = None
+
+    def add_forces(self, t, dt, x, v, f, m):
+        if self._x_prev is not None:  # work of the force over the last step
+            self._work += self.force_N * float(np.sum(x[:, 0] - self._x_prev[:, 0]))
+        self._x_prev = x.copy()
+        f[:, 0] += self.force_N
+
+    def stable_dt(self):
+        return math.inf
+
+    def energies(self):
+        return {"push_motion_J": -self._work}
+
+    def outputs(self):
+        return {}
+
+    def get_state(self):
+        return {"work": self._work}
+
+    def set_state(self, d):
+        self._work = d["work"]
+
+
+def test_energy_put_in_by_a_provider_is_not_a_kinetic_runaway():
+    # a free fibre pushed by a provider: all the supplied work becomes kinetic energy. The
+    # runaway check must count the provider's work as supplied (it once counted only the work of
+    # reference points and loads, and stopped such runs: a shear frame driving an SVE fast)
+    s = straight(10, 1.5e-4)
+    sim = Simulation(s, providers=[_Push(1e-6)], check_every=20)
+    sim.run(400 * sim.dt)
+    e = sim.energies()
+    assert e["kinetic_J"] > 1e3 * max(e["internal_J"], 1e-300)
+    assert e["kinetic_J"] == pytest.approx(-e["push_motion_J"], rel=0.05)
+    assert e["energy_balance_error"] < 0.05
