@@ -150,6 +150,12 @@ def _score_yarn(yarn_csv: Path, truth_csv: Path, voxel_um: float) -> dict:
         # The centre of mass of a finite number of fibres is not the design axis: compare with both.
         dc = np.hypot(got.x_um[gi] - np.asarray(cx)[ri], got.y_um[gi] - np.asarray(cy)[ri])[ok]
         info["centroid_rms_error_voxel"] = float(np.sqrt(np.mean(dc ** 2)) / voxel_um)
+    ax, ay = ref.attrs.get("fibre_area_centroid_x_um"), ref.attrs.get("fibre_area_centroid_y_um")
+    if ax is not None and ay is not None and d.size:
+        # ... and with the centre of the fibre area (sections weighted by area), which is what a
+        # centre of mass of the mask measures: the truth the centreline target refers to
+        da = np.hypot(got.x_um[gi] - np.asarray(ax)[ri], got.y_um[gi] - np.asarray(ay)[ri])[ok]
+        info["area_centroid_rms_error_voxel"] = float(np.sqrt(np.mean(da ** 2)) / voxel_um)
     return info
 
 

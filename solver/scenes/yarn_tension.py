@@ -354,6 +354,13 @@ def _dynamic_migration(fn, x_m, geo: BeamGeometry, axis, opts: dict, z_top_m: fl
              "migration_factor_per_mm": nan}
     z_lo = max(float(x_um[:, 2].min()), geo.z_bottom_m * 1e6)  # axis-frame z = position along the axis
     z_hi = min(float(x_um[:, 2].max()), z_top_m * 1e6)
+    # and inside the end-face nodes themselves: tracked ends sit a fraction of a voxel apart
+    # around a face, and a plane below most of them would hold only a few fibres' sections
+    # (a bogus yarn centre that smoothing then spreads along z)
+    if geo.bottom_nodes.size:
+        z_lo = max(z_lo, float(x_um[geo.bottom_nodes, 2].max()))
+    if geo.top_nodes.size:
+        z_hi = min(z_hi, float(x_um[geo.top_nodes, 2].min()))
     z_planes = np.arange(np.ceil(z_lo / step) * step, z_hi, step)  # slices inside the fibres' span
     if z_planes.size < 2:
         return empty
