@@ -7,12 +7,18 @@ volume content); higher friction gives higher τ; a higher shear velocity gives 
 averaged by the sve-shear sweep on a dask LocalCluster) for the standard set and for μ and v
 variations, and prints the mean τ by third of the range, with wall times.
 
-Measured 2026-12-15 (``--side 30 --replicates 2 --cases standard,mu0.38,v10 --mass-scaling 1e8``,
-52 s): standard 2/2 runs complete (max energy error 2.1 %), μ 0.38 and v 10 %/ms 1/2 each: one μ 0.38
-replicate stops on the energy balance (5.1 %, beam-beam contact bookkeeping: contact-free SVEs close
-to 4e-9), one v 10 replicate on the integrator's kinetic-energy run-away check, which counts only
-reference-point work as supplied energy, not the shear frame's wall work. At mass scaling 1e7 the
-same check stops replicates in the pre-stress phase. KE/U reaches 6-21: these SVEs are dynamic.
+Measured 2026-12-15 (``--side 30 --replicates 2 --cases standard,mu0.38,v10 --mass-scaling 1e8
+--workers 1``, 81 s, after the run-away check began to count the shear frame's work as supplied
+energy): mean τ by third of the range (kPa)
+
+    standard (μ 0.24, v 1 %/ms)   888 / 12,500 / 39,900   2/2 runs, max energy error 0.77 %
+    μ 0.38                        470 /  8,340 / 31,200   1/2 runs (one stops at 5.3 %, beam-beam
+                                                          contact bookkeeping under friction)
+    v 10 %/ms                  16,000 / 18,000 / 44,400   2/2 runs, max energy error 0.11 %
+
+so the rise with shear angle and the higher stress at the higher velocity show; the friction
+trend does not on these small SVEs (the seed finds small SVEs too small for trends). Before that
+fix one v 10 replicate stopped on the run-away check. KE/U reaches 6-21: these SVEs are dynamic.
 
 Usage::
 
