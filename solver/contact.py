@@ -9,11 +9,17 @@ Model
 -----
 * Broad phase: Verlet list of the segment pairs whose surfaces are at most
   ``skin`` apart, found by spatial hashing of segment boxes inflated by
-  ``radius + skin/2``; rebuilt only when some node has moved more than
-  ``skin/2`` since the last build, up to a common translation of all nodes
-  (gaps are translation invariant). Each step, a pair whose gap at the build
-  minus its nodes' displacements is still positive is skipped without a
-  closest-point computation (it cannot act).
+  ``radius + skin/2``. Rebuilt only when the motion since the build could have
+  brought a pair from beyond the skin into contact, judged relative to an affine
+  map ``X -> F X + c`` of that motion (the least-squares fit, or a translation,
+  whichever bounds better): with ``sigma`` the smallest singular value of F and
+  ``rho`` the largest node residual, no gap of a pair missing from the list can
+  be negative while ``sigma skin - (1 - sigma) R_hi - 2 rho > 0`` (derivation:
+  :func:`solver._kernels.contact._affine_skin_test`). A uniformly stretched
+  yarn then keeps its list; the old test (every node within ``skin/2`` of a
+  common translation) is the case F = I. Each step, a pair whose bound
+  ``sigma (g_ref + R) - R - rho_i - rho_j`` from its gap at the build is still
+  positive is skipped without a closest-point computation (it cannot act).
 * Narrow phase: closest points of the two centreline segments (robust for
   parallel and crossing segments), gap ``g = d - r_i - r_j`` with one contact
   radius per fibre chain (:func:`contact_radii`).
@@ -419,7 +425,11 @@ class BeamContact:
         self._legacy_nodes = None  # (fd, ft) nodal forces of a checkpoint from before per-pair booking
         self._pairs = np.empty((0, 2), np.int64)
         self._node_disp = np.zeros(n)  # scratch: node displacements since the last pair-list build [m]
-        self._disp_el = np.zeros(self._el.shape[0])  # largest node displacement per element [m]
+        self._disp_el = np.zeros(self._el.shape[0])  # largest node residual per element [m] (skin test)
+        self._sigma = 1.0  # smallest singular value of the skin test's affine map
+        self._mom = np.zeros((6, 3))  # scratch of the skin test
+        self._r_hi = 2.0 * float(self._r.max()) if self._r.size else 0.0
+        self._r_lo = 2.0 * float(self._r.min()) if self._r.size else 0.0
         self._alloc(0)
         self._x_ref = a["x0"].copy()
         # a writable copy: the same kernel signatures as the steps' (a read-only x0 would load
@@ -432,7 +442,7 @@ class BeamContact:
             x0, np.zeros_like(x0), self._el, self._r, self._m, self._pairs, self._grp_a, self._grp_b, self._sw_a,
             self._sw_b, self._n_grp, self._groups, self._drop, self._nbr, self._ut, self._slip, self._off,
             1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, self._p_fn, self._p_ft, self._p_n, self._p_s, self._p_t, self._p_gap, self._p_fd,
-            self._g_ref, self._disp_el, self._work)
+            self._g_ref, self._disp_el, 1.0, self._work)
         over = self._p_fn > 0  # pairs that act (count, depth)
         under = self._p_gap < 0  # every overclosed pair: stress-free for "keep" and "ramp"
         gap = self._p_gap.copy()
@@ -461,8 +471,10 @@ class BeamContact:
             e_d -= 0.5 * float(dt) * _k._power(self._legacy_nodes[0], v)
             e_f -= 0.5 * float(dt) * _k._power(self._legacy_nodes[1], v)
             self._legacy_nodes = None
-        if _k._element_displacements(x, self._x_ref, self._el, self._node_disp,
-                                     self._disp_el) > (0.5 * self._skin) ** 2:
+        bound, self._sigma = _k._affine_skin_test(x, self._x_ref, self._xc, self._minv, self._skin,
+                                                  self._r_hi, self._r_lo, self._el, self._node_disp,
+                                                  self._disp_el, self._mom)
+        if bound <= _k._SKIN_TOL * self._skin:
             # the last step's second half of damping and friction work, before its pairs go
             pd, pf = _k._pending_work(self._el, self._pairs, v, self._p_fd, self._p_ft, self._p_n,
                                       self._p_s, self._p_t, float(dt))
@@ -481,7 +493,7 @@ class BeamContact:
             self.stiffness_N_m, self.tangential_stiffness_N_m, self.damping_ratio,
             self.friction_static, self.friction, float(dt),
             self._p_fn, self._p_ft, self._p_n, self._p_s, self._p_t, self._p_gap, self._p_fd,
-            self._g_ref, self._disp_el, self._work)  # pairs provably apart since the build are skipped
+            self._g_ref, self._disp_el, self._sigma, self._work)  # pairs provably apart since the build: skipped
         e_d += e_d1  # this step's first half and the previous step's second half
         e_f += e_f1
         self._w_prev = w
@@ -591,6 +603,7 @@ class BeamContact:
         self._slip[:] = d["slip"]
         self._off[:] = d["off"]
         self._x_ref = np.ascontiguousarray(d["x_ref"], np.float64).copy()
+        self._set_reference()
         _k._pair_gaps(self._x_ref, self._el, self._r, self._pairs, self._g_ref)
         self._e_el = float(d["e_el"])
         self._e_damp = float(d["e_damp"])
@@ -638,13 +651,22 @@ class BeamContact:
         self.n_active = 0
 
     def _rebuild(self, x: np.ndarray) -> None:
-        new = _k._build_pairs(x, self._el, self._r, self._skin, self._fibre, self._s_lo, self._s_hi,
-                              self.exclusion_radii)
+        new, g_ref = _k._build_pairs_gaps(x, self._el, self._r, self._skin, self._fibre, self._s_lo,
+                                          self._s_hi, self.exclusion_radii)
         old, ut, slip, off = self._pairs, self._ut, self._slip, self._off
         self._pairs = new
         self._alloc(new.shape[0])
         _k._transfer_history(old, new, max(self._el.shape[0], 1), ut, slip, off, self._ut, self._slip, self._off)
         self._x_ref[:] = x
-        _k._pair_gaps(x, self._el, self._r, new, self._g_ref)  # gaps at the build: skip bounds
+        self._set_reference()
+        self._g_ref = g_ref  # gaps at the build: skip bounds
         self._disp_el[:] = 0.0
+        self._sigma = 1.0
         self.n_rebuilds += 1
+
+    def _set_reference(self) -> None:
+        """Centroid and inverse second moment of the build positions (the skin test's affine fit)."""
+        xr = self._x_ref
+        self._xc = xr.mean(axis=0) if xr.shape[0] else np.zeros(3)
+        d = xr - self._xc
+        self._minv = np.ascontiguousarray(np.linalg.pinv(d.T @ d, rcond=1e-10, hermitian=True))

@@ -5,16 +5,17 @@ preallocated arrays; :mod:`solver.contact` owns validation and state.
 
 Cost
 ----
-* ``_build_pairs`` — spatial hashing of inflated segment bounding boxes into a
-  grid (cell per axis = largest inflated box extent along it), sorted cell keys and a 27-cell
-  search: O(E log E) for the sort, O(E · k) for the search with k the mean
-  number of neighbours per cell. Never all-pairs. Run only when some node has
-  moved more than skin / 2 since the last build, up to a common translation
-  (Verlet list; :func:`_element_displacements`).
+* ``_build_pairs_gaps`` — spatial hashing of inflated segment bounding boxes into a
+  grid (cells half the largest inflated box extent per axis), a counting sort by cell, a
+  5 x 5 x 5-cell search and a counting sort of the pairs: O(E + P + cells), never
+  all-pairs, no comparison sort; returns the gaps too (the skip bounds). Run only when
+  the relative skin test fails (Verlet list; :func:`_affine_skin_test`). The search loop
+  writes into fixed arrays (growing an array inside it made the kernel ~2x slower).
+* ``_pair_groups`` — O(P) counting sort of pair ends by element.
 * ``_pair_forces`` — O(P) in candidate pairs, serial (``_pair_forces_par``: the same body
   over numba threads, same results; slower than serial on the shared, oversubscribed
-  2-core machine). Cheap exits keep most pairs short: a pair whose gap at the build minus
-  its nodes' displacements since then (up to a common translation) is positive skips the
+  2-core machine). Cheap exits keep most pairs short: a pair whose gap at the build, moved
+  by the skin test's affine map and minus its nodes' residual displacements, is positive skips the
   closest points (the bound test in pass 1); a pair found apart (and without overclosure
   ramp work) skips the normal and the node rules. The damping and friction work of the
   previous step's forces is booked per pair (no nodal scatter). The loop bodies call no
@@ -266,6 +267,160 @@ def _element_displacements(x, x_ref, elements, node_disp, out_el):
 
 
 @njit(cache=True)
+def _displacement_moments(x, x_ref, xc, out):
+    """Moments of the node displacements ``u = x - x_ref`` for the affine fit of the skin test.
+
+    ``out`` (6, 3) receives ``sum (x_ref - xc) u^T`` (rows 0-2), ``sum u`` (row 3) and the
+    componentwise min and max of u (rows 4, 5). Returns the largest ``|u|^2`` [m^2].
+    """
+    for a in range(6):
+        for b in range(3):
+            out[a, b] = 0.0
+    for b in range(3):
+        out[4, b] = np.inf
+        out[5, b] = -np.inf
+    m0 = 0.0
+    for q in range(x.shape[0]):
+        u0 = x[q, 0] - x_ref[q, 0]
+        u1 = x[q, 1] - x_ref[q, 1]
+        u2 = x[q, 2] - x_ref[q, 2]
+        for a in range(3):
+            r = x_ref[q, a] - xc[a]
+            out[a, 0] += r * u0
+            out[a, 1] += r * u1
+            out[a, 2] += r * u2
+        out[3, 0] += u0
+        out[3, 1] += u1
+        out[3, 2] += u2
+        out[4, 0] = min(out[4, 0], u0)
+        out[4, 1] = min(out[4, 1], u1)
+        out[4, 2] = min(out[4, 2], u2)
+        out[5, 0] = max(out[5, 0], u0)
+        out[5, 1] = max(out[5, 1], u1)
+        out[5, 2] = max(out[5, 2], u2)
+        m0 = max(m0, u0 * u0 + u1 * u1 + u2 * u2)
+    return m0
+
+
+@njit(cache=True, inline="always")
+def _residual2(x, x_ref, xc, at, b, q):
+    """Squared residual ``|u - (x_ref - xc) at - b|^2`` of node q for the map (at, b)."""
+    r2 = 0.0
+    for d in range(3):
+        r = (x[q, d] - x_ref[q, d] - b[d] - (x_ref[q, 0] - xc[0]) * at[0, d]
+             - (x_ref[q, 1] - xc[1]) * at[1, d] - (x_ref[q, 2] - xc[2]) * at[2, d])
+        r2 += r * r
+    return r2
+
+
+@njit(cache=True)
+def _map_residual_max(x, x_ref, xc, maps_at, maps_b, out):
+    """Largest squared residual of the node displacements for each of several affine maps.
+
+    Map m predicts ``u = (x_ref - xc) maps_at[m] + maps_b[m]``; ``out[m]`` receives
+    ``max_q |u_q - prediction|^2`` [m^2] (see :func:`_map_residuals`).
+    """
+    n_map = maps_at.shape[0]
+    for m in range(n_map):
+        out[m] = 0.0
+    for q in range(x.shape[0]):
+        for m in range(n_map):
+            r2 = _residual2(x, x_ref, xc, maps_at[m], maps_b[m], q)
+            if r2 > out[m]:
+                out[m] = r2
+
+
+@njit(cache=True)
+def _map_residuals(x, x_ref, xc, at, b, elements, node_disp, out_el):
+    """Residual displacement of each node [m] into ``node_disp`` (N,) and the largest of each
+    element's two nodes into ``out_el`` (E,), for the map ``u = (x_ref - xc) at + b``.
+
+    With ``F = I + at^T`` every point of a segment (linear interpolation) sits at
+    ``F X + c + r`` with ``|r|`` at most its element's value: the skin bound of
+    ``solver.contact`` (a pair's gap is at least ``sigma_min(F) (g_ref + R) - R - r_i - r_j``).
+    """
+    for q in range(x.shape[0]):
+        node_disp[q] = np.sqrt(_residual2(x, x_ref, xc, at, b, q))
+    for e in range(elements.shape[0]):
+        out_el[e] = max(node_disp[elements[e, 0]], node_disp[elements[e, 1]])
+
+
+_SKIN_TOL = 1e-9  # the skin bound must exceed this fraction of the skin (round-off)
+
+
+@njit(cache=True)
+def _affine_skin_test(x, x_ref, xc, minv, skin, r_hi, r_lo, elements, node_disp, out_el, mom):
+    """Verlet skin test relative to the best of three maps of the motion since the build.
+
+    Every point of a segment sits at ``F X + c + r(X)`` with X its position at the build and
+    ``|r|`` at most its element's largest node residual, for any affine map. So two segments
+    whose centrelines were ``d0`` apart are now at least ``sigma d0 - rho_i - rho_j`` apart
+    (``sigma`` the smallest singular value of F), and a gap ``g0`` becomes at least
+    ``sigma (g0 + R) - R - rho_i - rho_j`` (``R = r_i + r_j``). A pair missing from the list had
+    ``g0 > skin``, so none can touch while
+
+        ``sigma skin - max(1 - sigma, 0) R_hi + max(sigma - 1, 0) R_lo - 2 rho_max > 0``
+
+    (``R_hi``, ``R_lo`` the largest and smallest ``r_i + r_j``). Maps tried: ``F = I`` with c = 0,
+    ``F = I`` with c the centre of the displacements' box (a common translation), and the
+    least-squares affine fit ``u = (X - xc) at + b`` (a uniform stretch with lateral contraction:
+    what a pulled yarn does). The one with the largest bound is kept: ``node_disp`` (N,) and
+    ``out_el`` (E,) receive its residuals per node and per element (the per-pair skip bounds of
+    :func:`_pair_forces`).
+
+    Parameters
+    ----------
+    xc : (3,) centroid of x_ref [m]; minv : (3, 3) pseudo-inverse of ``sum (X - xc)(X - xc)^T``.
+    skin, r_hi, r_lo : [m]; mom : (6, 3) scratch.
+
+    Returns
+    -------
+    (bound_m, sigma) : the skin bound above [m] (rebuild when it is not positive) and the
+    kept map's sigma (1 for the translations).
+    """
+    m0 = _displacement_moments(x, x_ref, xc, mom)
+    n = x.shape[0]
+    maps_at = np.zeros((2, 3, 3))
+    maps_b = np.zeros((2, 3))
+    for d in range(3):
+        maps_b[0, d] = 0.5 * (mom[4, d] + mom[5, d]) if n > 0 else 0.0
+        maps_b[1, d] = mom[3, d] / n if n > 0 else 0.0
+        for a in range(3):
+            acc = 0.0
+            for c in range(3):
+                acc += minv[a, c] * mom[c, d]
+            maps_at[1, a, d] = acc
+    res2 = np.zeros(2)
+    _map_residual_max(x, x_ref, xc, maps_at, maps_b, res2)
+    f = np.eye(3)
+    for a in range(3):
+        for d in range(3):
+            f[a, d] += maps_at[1, a, d]
+    lam = np.linalg.eigvalsh(f.T @ f)
+    sig_aff = np.sqrt(max(lam[0], 0.0)) * (1.0 - 1e-12)  # (round-off of the eigenvalue)
+    best = -np.inf
+    pick = 0
+    sigma = 1.0
+    for m in range(3):
+        sg = 1.0 if m < 2 else sig_aff
+        rho = np.sqrt(m0 if m == 0 else res2[m - 1])
+        bd = sg * skin - max(1.0 - sg, 0.0) * r_hi + max(sg - 1.0, 0.0) * r_lo - 2.0 * rho
+        if bd > best:
+            best = bd
+            pick = m
+            sigma = sg
+    if best <= _SKIN_TOL * skin:
+        return best, sigma  # the caller rebuilds (and zeroes the residuals)
+    if pick == 0:
+        maps_b[0, 0] = 0.0
+        maps_b[0, 1] = 0.0
+        maps_b[0, 2] = 0.0
+    k = 1 if pick == 2 else 0
+    _map_residuals(x, x_ref, xc, maps_at[k], maps_b[k], elements, node_disp, out_el)
+    return best, sigma
+
+
+@njit(cache=True)
 def _pair_gaps(x, elements, radius, pairs, out_gap):
     """A lower bound of each pair's surface gap [m] into ``out_gap`` (the skip bounds).
 
@@ -293,74 +448,29 @@ def _pair_gaps(x, elements, radius, pairs, out_gap):
 
 
 @njit(cache=True)
-def _build_pairs(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor):
-    """Candidate segment pairs whose surfaces are at most ``skin`` apart (Verlet list).
+def _scan_cells(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor, reach, dims, keys,
+                start, order, slo, shi, pa, pb, pg):
+    """The pair search of :func:`_build_pairs_gaps` over the sorted cells: pairs (pa, pb), gaps pg.
 
-    Spatial hashing: boxes inflated by ``radius + skin / 2`` are binned by their
-    centres into a grid (cell per axis = largest box extent along it), elements sorted by cell;
-    each element looks at the 27 cells around its own, keeps pairs whose boxes
-    overlap, that are not excluded and whose exact surface distance is at most
-    ``skin``. As long as no node has moved more than ``skin / 2`` since the
-    build, no contact can be missed. Cost O(E log E + E k) for k elements per
-    27-cell neighbourhood, one pass (the output is grown on demand).
-
-    Returns
-    -------
-    pairs : (P, 2) int64, rows (i, j) with i < j, sorted lexicographically.
+    Returns the number of pairs, or -1 if they do not fit in the output arrays.
     """
     n_el = elements.shape[0]
-    if n_el == 0:
-        return np.empty((0, 2), np.int64)
-    lo = np.empty((n_el, 3))
-    hi = np.empty((n_el, 3))
-    h = np.zeros(3)  # cell size per axis: the largest box extent along it (fibres: long cells along them)
-    for e in range(n_el):
-        a0 = elements[e, 0]
-        a1 = elements[e, 1]
-        inf = radius[e] + 0.5 * skin
-        for d in range(3):
-            l = min(x[a0, d], x[a1, d]) - inf
-            u = max(x[a0, d], x[a1, d]) + inf
-            lo[e, d] = l
-            hi[e, d] = u
-            if u - l > h[d]:
-                h[d] = u - l
-    gmin = np.full(3, np.inf)
-    gmax = np.full(3, -np.inf)
-    for e in range(n_el):
-        for d in range(3):
-            c = 0.5 * (lo[e, d] + hi[e, d])
-            gmin[d] = min(gmin[d], c)
-            gmax[d] = max(gmax[d], c)
-    dims = np.empty(3, np.int64)
-    for d in range(3):
-        dims[d] = np.int64((gmax[d] - gmin[d]) / h[d]) + 3
-    keys = np.empty(n_el, np.int64)
-    for e in range(n_el):
-        c0 = np.int64((0.5 * (lo[e, 0] + hi[e, 0]) - gmin[0]) / h[0]) + 1
-        c1 = np.int64((0.5 * (lo[e, 1] + hi[e, 1]) - gmin[1]) / h[1]) + 1
-        c2 = np.int64((0.5 * (lo[e, 2] + hi[e, 2]) - gmin[2]) / h[2]) + 1
-        keys[e] = c0 + dims[0] * (c1 + dims[1] * c2)
-    order = np.argsort(keys, kind="mergesort")
-    skeys = keys[order]
-    slo = lo[order]  # boxes in sorted order: contiguous reads in the inner loop
-    shi = hi[order]
-    cap = 16 * n_el + 16
-    pairs = np.empty((cap, 2), np.int64)
+    cap = pa.shape[0]
     n_p = 0
+    par_tol = np.sqrt(_PARALLEL_SIN2)
     for ii in range(n_el):
         i = order[ii]
-        k0 = skeys[ii]
+        k0 = keys[i]
         c0 = k0 % dims[0]
         c1 = (k0 // dims[0]) % dims[1]
         c2 = k0 // (dims[0] * dims[1])
-        for dz in range(-1, 2):
-            for dy in range(-1, 2):
+        for dz in range(-reach, reach + 1):
+            for dy in range(-reach, reach + 1):
                 kb = (c1 + dy) * dims[0] + (c2 + dz) * dims[0] * dims[1] + c0
-                # the three cells (c0-1 .. c0+1) of this row are contiguous in key order
-                q = np.searchsorted(skeys, kb - 1)
-                q = max(q, ii + 1)  # each unordered pair once: partner later in sorted order
-                while q < n_el and skeys[q] <= kb + 1:
+                # the cells c0 - reach .. c0 + reach of this row are contiguous in the table
+                q = max(start[kb - reach], ii + 1)  # each unordered pair once: partner later in order
+                q_end = start[kb + reach + 1]
+                while q < q_end:
                     if (slo[ii, 0] > shi[q, 0] or slo[q, 0] > shi[ii, 0] or slo[ii, 1] > shi[q, 1]
                             or slo[q, 1] > shi[ii, 1] or slo[ii, 2] > shi[q, 2] or slo[q, 2] > shi[ii, 2]):
                         q += 1
@@ -385,26 +495,152 @@ def _build_pairs(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, ex
                     ex = (x[a0, 0] + sa * (x[a1, 0] - x[a0, 0])) - (x[b0, 0] + tb * (x[b1, 0] - x[b0, 0]))
                     ey = (x[a0, 1] + sa * (x[a1, 1] - x[a0, 1])) - (x[b0, 1] + tb * (x[b1, 1] - x[b0, 1]))
                     ez = (x[a0, 2] + sa * (x[a1, 2] - x[a0, 2])) - (x[b0, 2] + tb * (x[b1, 2] - x[b0, 2]))
-                    if np.sqrt(ex * ex + ey * ey + ez * ez) - radius[a] - radius[b] > skin:
+                    g = np.sqrt(ex * ex + ey * ey + ez * ez) - radius[a] - radius[b]
+                    if g > skin:
                         continue  # surfaces farther apart than the skin (as _surface_distance)
+                    # nearly parallel: a lower bound (as _pair_gaps)
+                    aa = 0.0
+                    ee = 0.0
+                    bb = 0.0
+                    for d in range(3):
+                        u = x[a1, d] - x[a0, d]
+                        w = x[b1, d] - x[b0, d]
+                        aa += u * u
+                        ee += w * w
+                        bb += u * w
+                    if aa * ee - bb * bb <= _PARALLEL_SIN2 * aa * ee:
+                        g -= par_tol * (np.sqrt(aa) + np.sqrt(ee))
                     if n_p == cap:
-                        cap *= 2
-                        grown = np.empty((cap, 2), np.int64)
-                        grown[:n_p] = pairs[:n_p]
-                        pairs = grown
-                    pairs[n_p, 0] = a
-                    pairs[n_p, 1] = b
+                        return -1  # full (no array reassignment in this loop: it slowed it ~2x)
+                    pa[n_p] = a
+                    pb[n_p] = b
+                    pg[n_p] = g
                     n_p += 1
-    out = pairs[:n_p]
-    pk = np.empty(n_p, np.int64)
+    return n_p
+
+
+@njit(cache=True)
+def _build_pairs_gaps(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor, reach=2):
+    """Candidate segment pairs whose surfaces are at most ``skin`` apart (Verlet list), with gaps.
+
+    Spatial hashing: boxes inflated by ``radius + skin / 2`` are binned by their centres into a
+    grid of cells half the largest box extent along each axis (boxes that overlap have centres at
+    most that extent apart: at most 2 cells), counting-sorted by cell (a dense table of cell
+    starts, no comparison sort; the cells are enlarged if the table would exceed ~8 entries per
+    element); each element looks at the 5 x 5 x 5 cells around its own, keeps pairs whose boxes
+    overlap, that are not excluded and whose exact surface distance is at most ``skin``. Half
+    cells test ~40 % fewer boxes than cells of the full extent with 27 neighbours. The pairs are
+    put in order by a counting sort on the first element and an insertion sort of each element's
+    few partners. No contact can be missed while the skin test of :func:`_affine_skin_test`
+    holds. Cost O(E + P + cells).
+
+    Returns
+    -------
+    pairs : (P, 2) int64, rows (i, j) with i < j, sorted lexicographically.
+    gaps : (P,) float64 lower bounds of the surface gaps now [m], as :func:`_pair_gaps`.
+    """
+    n_el = elements.shape[0]
+    if n_el == 0:
+        return np.empty((0, 2), np.int64), np.empty(0)
+    lo = np.empty((n_el, 3))
+    hi = np.empty((n_el, 3))
+    h = np.zeros(3)  # the largest box extent per axis (fibres: long cells along them)
+    for e in range(n_el):
+        a0 = elements[e, 0]
+        a1 = elements[e, 1]
+        inf = radius[e] + 0.5 * skin
+        for d in range(3):
+            l = min(x[a0, d], x[a1, d]) - inf
+            u = max(x[a0, d], x[a1, d]) + inf
+            lo[e, d] = l
+            hi[e, d] = u
+            if u - l > h[d]:
+                h[d] = u - l
+    gmin = np.full(3, np.inf)
+    gmax = np.full(3, -np.inf)
+    for e in range(n_el):
+        for d in range(3):
+            c = 0.5 * (lo[e, d] + hi[e, d])
+            gmin[d] = min(gmin[d], c)
+            gmax[d] = max(gmax[d], c)
+    cs = np.empty(3)
+    for d in range(3):
+        cs[d] = h[d] / reach * (1.0 + 1e-9)  # (round-off: centres h apart stay within reach cells)
+    dims = np.empty(3, np.int64)
+    while True:
+        n_cells = 1
+        for d in range(3):
+            dims[d] = np.int64((gmax[d] - gmin[d]) / cs[d]) + 2 * reach + 1
+            n_cells *= dims[d]
+        if n_cells <= 8 * n_el + 4096:
+            break
+        for d in range(3):  # a sparse, spread-out model: larger cells (still correct)
+            cs[d] *= 1.5
+    keys = np.empty(n_el, np.int64)
+    start = np.zeros(n_cells + 1, np.int64)
+    for e in range(n_el):
+        c0 = np.int64((0.5 * (lo[e, 0] + hi[e, 0]) - gmin[0]) / cs[0]) + reach
+        c1 = np.int64((0.5 * (lo[e, 1] + hi[e, 1]) - gmin[1]) / cs[1]) + reach
+        c2 = np.int64((0.5 * (lo[e, 2] + hi[e, 2]) - gmin[2]) / cs[2]) + reach
+        k = c0 + dims[0] * (c1 + dims[1] * c2)
+        keys[e] = k
+        start[k + 1] += 1
+    for k in range(n_cells):
+        start[k + 1] += start[k]
+    fill = start[:-1].copy()
+    order = np.empty(n_el, np.int64)
+    for e in range(n_el):  # counting sort by cell; element order within a cell
+        order[fill[keys[e]]] = e
+        fill[keys[e]] += 1
+    slo = np.empty((n_el, 3))  # boxes in sorted order: contiguous reads in the inner loop
+    shi = np.empty((n_el, 3))
+    for ii in range(n_el):
+        for d in range(3):
+            slo[ii, d] = lo[order[ii], d]
+            shi[ii, d] = hi[order[ii], d]
+    cap = 12 * n_el + 16  # (touching bundles: P ~ 8 E)
+    while True:  # (a too small output restarts the scan with twice the room: rare)
+        pa = np.empty(cap, np.int64)
+        pb = np.empty(cap, np.int64)
+        pg = np.empty(cap)
+        n_p = _scan_cells(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor,
+                          reach, dims, keys, start, order, slo, shi, pa, pb, pg)
+        if n_p >= 0:
+            break
+        cap *= 2
+    # lexicographic order: counting sort on the first element, insertion sort of its partners
+    first = np.zeros(n_el + 1, np.int64)
     for k in range(n_p):
-        pk[k] = out[k, 0] * n_el + out[k, 1]
-    srt = np.argsort(pk)
+        first[pa[k] + 1] += 1
+    for e in range(n_el):
+        first[e + 1] += first[e]
+    pos = first[:-1].copy()
     res = np.empty((n_p, 2), np.int64)
+    gaps = np.empty(n_p)
     for k in range(n_p):
-        res[k, 0] = out[srt[k], 0]
-        res[k, 1] = out[srt[k], 1]
-    return res
+        p = pos[pa[k]]
+        pos[pa[k]] += 1
+        res[p, 0] = pa[k]
+        res[p, 1] = pb[k]
+        gaps[p] = pg[k]
+    for e in range(n_el):
+        for p in range(first[e] + 1, first[e + 1]):
+            bj = res[p, 1]
+            gj = gaps[p]
+            q = p - 1
+            while q >= first[e] and res[q, 1] > bj:
+                res[q + 1, 1] = res[q, 1]
+                gaps[q + 1] = gaps[q]
+                q -= 1
+            res[q + 1, 1] = bj
+            gaps[q + 1] = gj
+    return res, gaps
+
+
+@njit(cache=True)
+def _build_pairs(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor):
+    """The pairs of :func:`_build_pairs_gaps` alone: (P, 2) int64, sorted lexicographically."""
+    return _build_pairs_gaps(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor)[0]
 
 
 @njit(cache=True)
@@ -517,7 +753,7 @@ def _pair_forces(
     x, v, elements, radius, node_mass, pairs, grp_a, grp_b, sw_a, sw_b, n_grp, use_groups, drop_end, nbr_node,
     ut, slip, off, off_weight, off_weight_prev,
     kn, kt, zeta, mu_s, mu_k, dt,
-    p_fn, p_ft, p_n, p_s, p_t, p_gap, p_fd, g_ref, disp_el, work,
+    p_fn, p_ft, p_n, p_s, p_t, p_gap, p_fd, g_ref, disp_el, sigma, work,
 ):
     """Penalty normal force, contact damping and Coulomb friction for each candidate pair.
 
@@ -565,9 +801,11 @@ def _pair_forces(
     p_fd : (P,) the normal damping part of ``p_fn`` [N]. On entry ``p_fd``, ``p_ft``, ``p_n``,
         ``p_s``, ``p_t`` hold the previous step's values (zeros after a rebuild).
     g_ref : (P,) each pair's gap at the positions of the last pair-list build [m] (``-inf``:
-        unknown); disp_el : (E,) each element's largest node displacement since then [m]. A pair
-        with ``g_ref - disp_el[i] - disp_el[j] > 0`` is provably apart (the segment
-        distance moves at most by its nodes' displacements) and skipped: no closest points,
+        unknown); disp_el : (E,) each element's largest node residual displacement since then
+        [m], from an affine map ``X -> F X + c`` of the motion since the build whose smallest
+        singular value is ``sigma`` (> 0; a translation: ``sigma = 1``; see
+        :func:`_map_residuals`). A pair with ``sigma (g_ref + R) - R - disp_el[i] - disp_el[j] > 0``
+        (``R = r_i + r_j``) is provably apart and skipped: no closest points,
         ``p_gap`` holds that positive lower bound, ``p_s``, ``p_t``, ``p_n`` keep stale
         values (its forces are 0, as they would be). The results are unchanged.
     work : (2, P) float64 scratch (no allocation per step).
@@ -607,10 +845,12 @@ def _pair_forces(
         e_f_prev += df
         i = pairs[k, 0]
         j = pairs[k, 1]
-        # provably apart: the gap is >= g_ref - disp_el[i] - disp_el[j] (each point of a segment
-        # moves by at most its nodes' largest displacement); a positive bound means no force and
+        # provably apart: the gap is >= sigma (g_ref + R) - R - disp_el[i] - disp_el[j] (an affine
+        # map with smallest singular value sigma plus residuals; each point of a segment has at most
+        # its nodes' largest residual); a positive bound means no force and
         # no ramp work, unless the previous gap is negative or unknown (NaN) during a ramp-out
-        lb = g_ref[k] - disp_el[i] - disp_el[j]
+        rr = radius[i] + radius[j]
+        lb = sigma * (g_ref[k] + rr) - rr - disp_el[i] - disp_el[j]
         if lb > _LB_TOL * (radius[i] + radius[j]) and not (
                 off[k] != 0.0 and off_weight != off_weight_prev and not p_gap[k] >= 0.0):
             p_gap[k] = lb
@@ -845,22 +1085,51 @@ def _pair_groups(pairs, elem_chain, n_chain):
     """Group ids of each pair seen from either element: one group per (element, partner chain).
 
     Returns ``(grp_a, grp_b, n_grp)``; ``grp_a[k]`` is the group of element ``pairs[k, 0]``
-    with the chain of ``pairs[k, 1]``, ``grp_b[k]`` the reverse.
+    with the chain of ``pairs[k, 1]``, ``grp_b[k]`` the reverse. Ids ascend with
+    ``(element, partner chain)``. O(P): the pair ends are counting-sorted by element and each
+    element's few entries insertion-sorted by partner chain.
     """
     n_p = pairs.shape[0]
-    keys = np.empty(2 * n_p, np.int64)
+    n_el = 0
     for k in range(n_p):
-        keys[k] = pairs[k, 0] * n_chain + elem_chain[pairs[k, 1]]
-        keys[n_p + k] = pairs[k, 1] * n_chain + elem_chain[pairs[k, 0]]
-    order = np.argsort(keys)
+        n_el = max(n_el, pairs[k, 0] + 1, pairs[k, 1] + 1)
+    first = np.zeros(n_el + 1, np.int64)
+    for k in range(n_p):
+        first[pairs[k, 0] + 1] += 1
+        first[pairs[k, 1] + 1] += 1
+    for e in range(n_el):
+        first[e + 1] += first[e]
+    pos = first[:-1].copy()
+    ent = np.empty(2 * n_p, np.int64)  # entry q < n_p: side a of pair q; q >= n_p: side b of pair q - n_p
+    key = np.empty(2 * n_p, np.int64)  # partner chain of each entry
+    for k in range(n_p):
+        p = pos[pairs[k, 0]]
+        pos[pairs[k, 0]] += 1
+        ent[p] = k
+        key[p] = elem_chain[pairs[k, 1]]
+        p = pos[pairs[k, 1]]
+        pos[pairs[k, 1]] += 1
+        ent[p] = n_p + k
+        key[p] = elem_chain[pairs[k, 0]]
     ids = np.empty(2 * n_p, np.int64)
     n_grp = 0
-    for q in range(2 * n_p):
-        if q > 0 and keys[order[q]] != keys[order[q - 1]]:
+    for e in range(n_el):
+        for p in range(first[e] + 1, first[e + 1]):
+            ke = key[p]
+            en = ent[p]
+            q = p - 1
+            while q >= first[e] and key[q] > ke:
+                key[q + 1] = key[q]
+                ent[q + 1] = ent[q]
+                q -= 1
+            key[q + 1] = ke
+            ent[q + 1] = en
+        for p in range(first[e], first[e + 1]):
+            if p > first[e] and key[p] != key[p - 1]:
+                n_grp += 1
+            ids[ent[p]] = n_grp
+        if first[e + 1] > first[e]:
             n_grp += 1
-        ids[order[q]] = n_grp
-    if n_p > 0:
-        n_grp += 1
     return ids[:n_p].copy(), ids[n_p:].copy(), n_grp
 
 

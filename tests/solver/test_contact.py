@@ -386,8 +386,8 @@ def test_gap_bounds_are_lower_bounds_and_skipping_changes_nothing():
                     np.zeros(n_p, np.int64), np.zeros(n_p), np.zeros(n_p), 0, False, a["drop_end"], a["nbr_node"], st["ut"], st["slip"], st["off"],
                     1.0, 1.0, 1e3, 5e2, 0.1, 0.3, 0.3, 1e-8, st["p_fn"], st["p_ft"], st["p_n"], st["p_s"], st["p_t"],
                     st["p_gap"], st["p_fd"])
-            e = (K._pair_forces(*args, g_ref, disp_el, np.empty((2, n_p))) if bounds
-                 else K._pair_forces(*args, np.full(n_p, -np.inf), np.zeros(len(el)), np.empty((2, n_p))))
+            e = (K._pair_forces(*args, g_ref, disp_el, 1.0, np.empty((2, n_p))) if bounds
+                 else K._pair_forces(*args, np.full(n_p, -np.inf), np.zeros(len(el)), 1.0, np.empty((2, n_p))))
             res.append((e, st))
         (e0, s0), (e1, s1) = res
         assert e0 == e1
@@ -400,3 +400,94 @@ def test_gap_bounds_are_lower_bounds_and_skipping_changes_nothing():
         assert np.all(s0["p_gap"][skipped] > 0)
         if trial == 0:
             assert skipped.sum() > 0  # the test exercises the skip
+
+
+# ---------------------------------------------------------------- relative (affine) skin test
+def _bundle_contact(x0, el, skin):
+    c = BeamContact(friction=0.3, skin_m=skin, pairing="groups")
+    c.prepare(make_system(x0, el), np.full(len(x0), 1e-9))
+    return c
+
+
+def test_uniform_stretch_needs_no_rebuild_until_the_bound_requires_it():
+    """A yarn-like bundle stretched along z by up to 30 % with lateral contraction: the affine
+    skin test keeps the build's list as long as sigma skin - (1 - sigma) R_hi > 0 (sigma = the
+    lateral stretch 1 - 1.5 eps), where the translation test rebuilt after skin / 2 of travel."""
+    x0, el = random_bundle(8, 20, seed=2, length=300e-6, spread=12e-6)
+    skin = 4e-6
+    c = _bundle_contact(x0, el, skin)
+    assert c.n_rebuilds == 1
+    f = np.zeros_like(x0)
+    v = np.zeros_like(x0)
+    r_hi = 2 * R
+    for eps in np.linspace(0.0, 0.3, 61)[1:]:
+        lat = 1.0 - 1.5 * eps  # a strong lateral contraction, to reach the bound
+        x = x0 * np.array([lat, lat, 1.0 + eps]) + np.array([1e-6, -2e-6, 0.5 * eps * 300e-6])
+        c.add_forces(0.0, 1e-9, x, v, f, v)
+        must = lat * skin - (1.0 - lat) * r_hi <= 0.0  # the bound, exact for this map
+        assert c.n_rebuilds == (2 if must else 1), (eps, c.n_rebuilds)
+        if must:
+            break
+    assert must  # the loop reached the point where the bound requires a rebuild
+    assert eps > 0.15  # a translation-only test rebuilds after 2 um of end travel (eps ~ 1 %)
+
+
+def _all_touching(x, a):
+    allp = K._brute_force_pairs(x, a["elements"], a["radius"], 0.0, a["fibre"], a["s_lo"], a["s_hi"], 2.0)
+    s, t, d = (np.empty(len(allp)) for _ in range(3))
+    K._segment_distances(x, a["elements"], allp, s, t, d)
+    return allp[d - a["radius"][allp[:, 0]] - a["radius"][allp[:, 1]] < 0]
+
+
+def test_pair_list_without_rebuild_holds_every_contact():
+    """Random affine motions (stretch, shear, rotation, contraction) plus random node jitter,
+    stepped without the integrator: while the skin test keeps the list, every pair a fresh
+    brute-force search finds in contact is in it (also the many contacts formed since the
+    build), and every kept pair's skip bound is a lower bound of its gap."""
+    kept = new_contacts = 0
+    for seed in range(8):
+        rng = np.random.default_rng(seed)
+        x0, el = random_bundle(10, 12, seed=seed, length=150e-6, spread=14e-6)
+        skin = 3e-6
+        c = _bundle_contact(x0, el, skin)
+        a = system_arrays(make_system(x0, el))
+        grad = rng.normal(size=(3, 3)) * 0.1
+        jit = rng.uniform(0.2, 1.0) * skin
+        f = np.zeros_like(x0)
+        v = np.zeros_like(x0)
+        for step in range(1, 31):
+            w = step / 30
+            x = (x0 @ (np.eye(3) + w * grad).T + w * rng.normal(size=3) * 20e-6
+                 + rng.normal(size=x0.shape) * jit * w / 3)
+            n_rb = c.n_rebuilds
+            ref = np.array(c._x_ref)
+            c.add_forces(0.0, 1e-9, x, v, f, v)
+            if c.n_rebuilds != n_rb:
+                continue
+            kept += 1
+            keys = set(map(tuple, c.pairs))
+            touching = _all_touching(x, a)
+            assert all(tuple(p) in keys for p in touching), (seed, step)
+            before = set(map(tuple, _all_touching(ref, a)))
+            new_contacts += sum(tuple(p) not in before for p in touching)  # formed since the build
+            gap = np.zeros(c.n_pairs)
+            K._pair_gaps(x, a["elements"], c._r, c._pairs, gap)
+            rr = c._r[c._pairs[:, 0]] + c._r[c._pairs[:, 1]]
+            lb = c._sigma * (c._g_ref + rr) - rr - c._disp_el[c._pairs[:, 0]] - c._disp_el[c._pairs[:, 1]]
+            assert np.all(gap >= lb - 1e-15)
+    assert kept > 40 and new_contacts > 20
+
+
+def test_pair_groups_number_by_element_and_partner_chain():
+    x, el = random_bundle(12, 15, seed=3)
+    a = system_arrays(make_system(x, el))
+    pairs = K._build_pairs(x, a["elements"], a["radius"], 5e-6, a["fibre"], a["s_lo"], a["s_hi"], 2.0)
+    n_chain = int(a["chain"].max()) + 1
+    ga, gb, n_grp = K._pair_groups(pairs, a["chain"], n_chain)
+    keys = np.r_[pairs[:, 0] * n_chain + a["chain"][pairs[:, 1]], pairs[:, 1] * n_chain + a["chain"][pairs[:, 0]]]
+    _, ref = np.unique(keys, return_inverse=True)  # ids ascending with (element, partner chain)
+    assert n_grp == ref.max() + 1 and np.array_equal(np.r_[ga, gb], ref)
+    pairs2, gaps = K._build_pairs_gaps(x, a["elements"], a["radius"], 5e-6, a["fibre"], a["s_lo"], a["s_hi"], 2.0)
+    g = np.zeros(len(pairs))
+    K._pair_gaps(x, a["elements"], a["radius"], pairs, g)
+    assert np.array_equal(pairs2, pairs) and np.array_equal(gaps, g)
