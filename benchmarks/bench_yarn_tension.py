@@ -97,6 +97,26 @@ if c is not None:
     for _ in range(3):
         c._rebuild(np.array(sim.x))
     rebuild_s = (time.process_time() - t) / 3
+full = {}
+if sys.argv[8] == "full" and c is not None:  # on to 30 %: count and time the real rebuilds
+    rb_cpu = [0.0]
+    inner = c._rebuild
+    def _timed(x):
+        t = time.process_time()
+        inner(x)
+        rb_cpu[0] += time.process_time() - t
+    c._rebuild = _timed
+    n0, tc0 = int(c.n_rebuilds), time.process_time()
+    k = 0
+    while sim.t < case.t_end_s:
+        sim.step(100)
+        k += 100
+    # all rebuilds from t = 0 (not the first build nor the 3 forced ones) over all steps; the
+    # forced ones (above) sit between the window and this run
+    full = {"full_steps": warm + n_steps + k, "full_rebuilds": n_rb_warm - 1 + n_rb0 + int(c.n_rebuilds) - n0,
+            "full_cpu_s": time.process_time() - tc0 + wc, "full_rebuild_cpu_s": rb_cpu[0],
+            "full_rebuilds_timed": int(c.n_rebuilds) - n0, "full_strain": case.strain_of_t(sim.t)}
+    del c._rebuild
 ms = sim.mass_scaling if hasattr(sim, "mass_scaling") else 1e9
 mat = sim.system.material
 dt_ax = float(np.min(sim.system.rest_length_m)) * math.sqrt(1e9 * mat.density_kg_m3 / mat.E1_Pa)
@@ -117,17 +137,19 @@ print(json.dumps({"elements": int(sim.system.n_elements), "fibres": int(geo.n_fi
                   # 10 μm, i.e. 0.335 L / (skin / 2) (the stretch's 0.15 L at the ends, plus the
                   # yarn's contraction and twist)
                   "rebuilds_30": (REBUILD_TRAVEL * geo.length_m / (0.5 * skin_m)) if skin_m > 0 else 0.0,
-                  "rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}))
+                  "rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, **full}))
 """
 
 
 def measure(length_um: float, steps: int, mu: str, rs: float = 1.0, skin: str = "default", pen: float = 1.0,
-            threads: str = "serial") -> dict:
-    """Build the ring-spun yarn of ``length_um`` and time ``steps`` steps in a child process."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+            threads: str = "serial", full: bool = False, root: Path = ROOT) -> dict:
+    """Build the ring-spun yarn of ``length_um`` and time ``steps`` steps in a child process
+    (``full``: then run on to 30 % strain, counting and timing the pair-list rebuilds), with the
+    code of ``root``."""
+    env = {**os.environ, "PYTHONPATH": str(root)}
     p = subprocess.run([sys.executable, "-c", _CHILD, str(length_um), str(steps), mu, str(rs), skin, str(pen),
-                        threads],
-                       cwd=ROOT,
+                        threads, "full" if full else "window"],
+                       cwd=root,
                        env=env, capture_output=True, text=True)
     if p.returncode != 0:
         raise RuntimeError(p.stderr[-3000:])
@@ -153,7 +175,17 @@ def main(argv=None) -> int:
     ap.add_argument("--penalty-scale", default="1", help="contact penalty_scale values to compare (default 1)")
     ap.add_argument("--threads", default="serial", choices=("serial", "parallel"),
                     help="numba kernels (default serial; with parallel read the wall-time projection)")
+    ap.add_argument("--full", action="store_true",
+                    help="run each contact case on to 30 %% strain: measured rebuild count, rebuild time and CPU "
+                         "time (columns rb meas, rb ms meas, full min); the projection then uses the measured "
+                         "rebuilds per step")
+    ap.add_argument("--rebuilds-per-step", type=float, default=None,
+                    help="project the rebuilds to 30 %% as this rate × steps (e.g. measured by --full on a shorter "
+                         "yarn) instead of 0.335 L / (skin/2)")
+    ap.add_argument("--code-root", action="append", default=None,
+                    help="source tree(s) to benchmark (default this one); several: interleaved, one row each")
     args = ap.parse_args(argv)
+    roots = [Path(r).resolve() for r in (args.code_root or [str(ROOT)])]
     lengths = _floats(args.lengths_mm)
     rss = _floats(args.rotary_inertia_scaling)
     skins = [s.strip() for s in args.skin_um.split(",")]
@@ -163,14 +195,20 @@ def main(argv=None) -> int:
           "projected = steps to 30 % × cost per step + rebuilds")
     head = (f"{'mm':>5} {'fibres':>6} {'elements':>8} {'build_s':>7} {'rot.sc':>6} {'skin':>7} {'pen':>4} {'dt_s':>9} "
             f"{'dt_ax_s':>9} {'dt_beam':>9} {'dt_cont':>9} {'steps30%':>9} {'beams us':>9} {'search us':>9} {'pairs us':>9} {'rest us':>8} "
-            f"{'total us':>9} {'rebuild ms':>10} {'rebuilds':>8} {'proj min':>8} {'beams min':>9} {'peak MB':>7} {'E err':>8} {'KE/U':>7} {'wall/cpu':>6} {'wall min':>9}")
+            f"{'total us':>9} {'rebuild ms':>10} {'rebuilds':>8} {'proj min':>8} {'beams min':>9} {'peak MB':>7} {'E err':>8} {'KE/U':>7} {'wall/cpu':>6} {'wall min':>9}"
+            f" {'rb meas':>7} {'rb ms meas':>10} {'full min':>8} {'code':>12}")
     print(head)
     for L in lengths:
         for rs in rss:
-            b = measure(L * 1e3, args.steps, "none", rs, threads=args.threads)
-            for skin, pen in [(sk, pe) for sk in skins for pe in pens]:
-                c = measure(L * 1e3, args.steps, args.mu, rs, skin, pen, args.threads) if args.mu != "none" else b
+            b = measure(L * 1e3, args.steps, "none", rs, threads=args.threads, root=roots[0])
+            for skin, pen, root in [(sk, pe, ro) for sk in skins for pe in pens for ro in roots]:
+                c = (measure(L * 1e3, args.steps, args.mu, rs, skin, pen, args.threads, args.full, root)
+                     if args.mu != "none" else b)
                 n30 = c["t_end_s"] / c["dt_s"]
+                if "full_rebuilds" in c:
+                    c["rebuilds_30"] = c["full_rebuilds"] / max(c["full_steps"], 1) * n30
+                elif args.rebuilds_per_step is not None:
+                    c["rebuilds_30"] = args.rebuilds_per_step * n30
                 # the window's rebuilds (if any) are counted with the projected ones, not per step
                 win_rb_us = c["rebuilds_in_window"] * c["rebuild_s"] * 1e6 / c["steps"]
                 search = max(c["search_us"] - win_rb_us, 0.0)
@@ -185,11 +223,16 @@ def main(argv=None) -> int:
                       f"{c['rebuilds_30']:>8.0f} {proj_s / 60:>8.1f} {beams_min:>9.1f} {c['rss_MB']:>7.0f} "
                       f"{c['energy_err']:>8.2e} {c['ke_ratio']:>7.3g} "
                       f"{c['wall_us_step'] / max(c['us_step'], 1e-9):>6.2f} "
-                      f"{(n30 * c['wall_us_step'] * 1e-6 + c['rebuilds_30'] * c['rebuild_s']) / 60:>9.1f}", flush=True)
+                      f"{(n30 * c['wall_us_step'] * 1e-6 + c['rebuilds_30'] * c['rebuild_s']) / 60:>9.1f}"
+                      + (f" {c['full_rebuilds']:>7} {c['full_rebuild_cpu_s'] / max(c['full_rebuilds'], 1) * 1e3:>10.1f}"
+                         f" {c['full_cpu_s'] / 60:>8.2f}" if "full_rebuilds" in c else f" {'-':>7} {'-':>10} {'-':>8}")
+                      + f" {root.name:>12}", flush=True)
     print("rest us = total − contact search − contact pair forces (beams, integration, bookkeeping); beams us = "
           "the same geometry without contact; search us = the per-step skin test (+ rebuilds in the window); "
           "rebuilds = pair-list rebuilds to 30 % (0.335 L / (skin/2), counted on complete 1 mm runs), each "
-          "costing 'rebuild ms' (3 forced, timed); proj min = steps30% × total us + rebuilds × rebuild ms")
+          "costing 'rebuild ms' (3 forced, timed); proj min = steps30% × total us + rebuilds × rebuild ms; "
+          "with --full: rebuilds = measured per step × steps30%, rb meas / rb ms meas = rebuilds counted and their "
+          "mean CPU time in the run on to 30 % (after the window), full min = CPU time of the window and the run on to 30 % (not the build, the warm-up or the 3 forced rebuilds)")
     return 0
 
 

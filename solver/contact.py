@@ -636,19 +636,37 @@ class BeamContact:
             self._grp_a = self._grp_b = np.zeros(p, np.int64)
             self._sw_a = self._sw_b = np.zeros(p)
             self._n_grp = 0
-        self._ut = np.zeros((p, 3))
-        self._slip = np.zeros(p, np.bool_)
-        self._off = np.zeros(p)
-        self._p_fn = np.zeros(p)
-        self._p_ft = np.zeros((p, 3))
-        self._p_n = np.zeros((p, 3))
-        self._p_s = np.zeros(p)
-        self._p_t = np.zeros(p)
-        self._p_gap = np.full(p, np.nan)
-        self._p_fd = np.zeros(p)
+        # pooled arrays (views, refilled): no fresh pages per rebuild while P fits; the friction
+        # history alternates between two pools (the rebuild transfers from the old one)
+        self._flip = 1 - getattr(self, "_flip", 0)
+        h = str(self._flip)
+        self._ut = self._pooled("ut" + h, (p, 3), np.float64, 0.0)
+        self._slip = self._pooled("slip" + h, (p,), np.bool_, False)
+        self._off = self._pooled("off" + h, (p,), np.float64, 0.0)
+        self._p_fn = self._pooled("p_fn", (p,), np.float64, 0.0)
+        self._p_ft = self._pooled("p_ft", (p, 3), np.float64, 0.0)
+        self._p_n = self._pooled("p_n", (p, 3), np.float64, 0.0)
+        self._p_s = self._pooled("p_s", (p,), np.float64, 0.0)
+        self._p_t = self._pooled("p_t", (p,), np.float64, 0.0)
+        self._p_gap = self._pooled("p_gap", (p,), np.float64, np.nan)
+        self._p_fd = self._pooled("p_fd", (p,), np.float64, 0.0)
         self._g_ref = np.zeros(p)  # gaps at the last build [m] (filled by _rebuild / set_state)
-        self._work = np.empty((2, p))  # scratch of the pair kernel
+        self._work = self._pooled("work", (2, p), np.float64, None)  # scratch of the pair kernel
         self.n_active = 0
+
+    def _pooled(self, name: str, shape: tuple, dtype, fill) -> np.ndarray:
+        """A C-contiguous view of ``shape`` into the pooled array ``name`` (grown by 25 % when too
+        small), filled with ``fill`` unless None."""
+        n = int(np.prod(shape))
+        pool = self.__dict__.setdefault("_pool", {})
+        base = pool.get(name)
+        if base is None or base.size < n:
+            base = np.empty(n + n // 4 + 16, dtype)
+            pool[name] = base
+        a = base[:n].reshape(shape)
+        if fill is not None:
+            a.fill(fill)
+        return a
 
     def _rebuild(self, x: np.ndarray) -> None:
         new, g_ref = _k._build_pairs_gaps(x, self._el, self._r, self._skin, self._fibre, self._s_lo,
