@@ -204,69 +204,6 @@ def _surface_distance(x, elements, radius, i, j):
 
 
 @njit(cache=True)
-def _max_sq_displacement(x, x_ref):
-    m = 0.0
-    for n in range(x.shape[0]):
-        dx = x[n, 0] - x_ref[n, 0]
-        dy = x[n, 1] - x_ref[n, 1]
-        dz = x[n, 2] - x_ref[n, 2]
-        d = dx * dx + dy * dy + dz * dz
-        if d > m:
-            m = d
-    return m
-
-
-@njit(cache=True)
-def _element_displacements(x, x_ref, elements, node_disp, out_el):
-    """Largest node displacement of each element since ``x_ref``, up to a common translation [m].
-
-    Gaps do not change under a rigid translation ``c`` of all nodes, so a pair's gap is at
-    least its gap at ``x_ref`` minus ``|u - c|`` of the worst node of each element (u the node
-    displacements), for any one ``c``. ``c`` is 0 or the centre of the box of all u, whichever
-    gives the smaller largest ``|u - c|`` (a pulled yarn end moves the whole yarn: the centre
-    halves it). ``node_disp`` (N,) is scratch; ``out_el`` (E,) receives the per-element values.
-    Returns the largest squared ``|u - c|`` [m^2], the Verlet rebuild test (skin / 2)^2.
-    """
-    n = x.shape[0]
-    lo0 = lo1 = lo2 = np.inf
-    hi0 = hi1 = hi2 = -np.inf
-    m0 = 0.0
-    for q in range(n):
-        dx = x[q, 0] - x_ref[q, 0]
-        dy = x[q, 1] - x_ref[q, 1]
-        dz = x[q, 2] - x_ref[q, 2]
-        lo0 = min(lo0, dx)
-        hi0 = max(hi0, dx)
-        lo1 = min(lo1, dy)
-        hi1 = max(hi1, dy)
-        lo2 = min(lo2, dz)
-        hi2 = max(hi2, dz)
-        m0 = max(m0, dx * dx + dy * dy + dz * dz)
-    c0 = c1 = c2 = 0.0
-    if n > 0:
-        c0 = 0.5 * (lo0 + hi0)
-        c1 = 0.5 * (lo1 + hi1)
-        c2 = 0.5 * (lo2 + hi2)
-    m = 0.0
-    for q in range(n):
-        dx = x[q, 0] - x_ref[q, 0] - c0
-        dy = x[q, 1] - x_ref[q, 1] - c1
-        dz = x[q, 2] - x_ref[q, 2] - c2
-        m = max(m, dx * dx + dy * dy + dz * dz)
-    if m >= m0:  # the box centre does not help: c = 0
-        c0 = c1 = c2 = 0.0
-        m = m0
-    for q in range(n):
-        dx = x[q, 0] - x_ref[q, 0] - c0
-        dy = x[q, 1] - x_ref[q, 1] - c1
-        dz = x[q, 2] - x_ref[q, 2] - c2
-        node_disp[q] = np.sqrt(dx * dx + dy * dy + dz * dz)
-    for e in range(elements.shape[0]):
-        out_el[e] = max(node_disp[elements[e, 0]], node_disp[elements[e, 1]])
-    return m
-
-
-@njit(cache=True)
 def _displacement_moments(x, x_ref, xc, out):
     """Moments of the node displacements ``u = x - x_ref`` for the affine fit of the skin test.
 
@@ -409,8 +346,6 @@ def _affine_skin_test(x, x_ref, xc, minv, skin, r_hi, r_lo, elements, node_disp,
             best = bd
             pick = m
             sigma = sg
-    if best <= _SKIN_TOL * skin:
-        return best, sigma  # the caller rebuilds (and zeroes the residuals)
     if pick == 0:
         maps_b[0, 0] = 0.0
         maps_b[0, 1] = 0.0

@@ -353,8 +353,9 @@ def test_bad_inputs():
 
 # ---------------------------------------------------------------- per-step skip of pairs apart
 def test_gap_bounds_are_lower_bounds_and_skipping_changes_nothing():
-    """Gap at the build minus node displacements (up to a translation) bounds the gap now;
-    the kernel skipping pairs by it gives the same forces, energies and history bit for bit."""
+    """The gap at the build, moved by the skin test's map (sigma) and minus the node residuals,
+    bounds the gap now; the kernel skipping pairs by it gives the same forces, energies and
+    history bit for bit."""
     rng = np.random.default_rng(7)
     lines = [chain((0, 0, 0), (0, 0, 30 * R), 10), chain((2.1 * R, 0, 0), (2.1 * R, 0, 30 * R), 10),
              chain((0, 2.3 * R, 0), (0, 2.0 * R, 30 * R), 10), chain((-3 * R, -3 * R, 15 * R), (3 * R, 3 * R, 16 * R), 6)]
@@ -369,12 +370,22 @@ def test_gap_bounds_are_lower_bounds_and_skipping_changes_nothing():
         shift = rng.normal(size=3) * 5 * R  # a large common translation plus small relative motion
         x = x0 + shift + rng.normal(size=x0.shape) * 0.15 * R * (trial / 20)
         v = rng.normal(size=x0.shape) * 1e-3
+        if trial % 3 == 2:  # an affine part too (stretch with contraction, shear)
+            x = x0 + (x0 - x0.mean(0)) @ (np.diag([-0.05, -0.05, 0.1]) + rng.normal(size=(3, 3)) * 0.01).T + (x - x0)
         disp_el = np.zeros(len(el))
-        m2 = K._element_displacements(x, x0, a["elements"], np.zeros(n), disp_el)
-        assert m2 <= np.max(np.sum((x - x0) ** 2, axis=1)) + 1e-30  # never worse than c = 0
+        xc = x0.mean(0)
+        d0 = x0 - xc
+        bound, sigma = K._affine_skin_test(x, x0, xc, np.linalg.pinv(d0.T @ d0), skin, 2 * R, 2 * R, a["elements"],
+                                           np.zeros(n), disp_el, np.zeros((6, 3)))
+        u = x - x0
+        assert bound + 2 * disp_el.max() <= skin * (1 + 1e-12)  # the budget: at most the skin
+        assert disp_el.max() <= np.sqrt(np.max(np.sum(u * u, axis=1))) + 1e-18  # never worse than F = I, c = 0
+        if trial % 3 == 2:
+            assert sigma < 1.0  # the affine map was kept
         gap = np.zeros(n_p)
         K._pair_gaps(x, a["elements"], a["radius"], pairs, gap)
-        lb = g_ref - disp_el[pairs[:, 0]] - disp_el[pairs[:, 1]]
+        rr = 2 * R
+        lb = sigma * (g_ref + rr) - rr - disp_el[pairs[:, 0]] - disp_el[pairs[:, 1]]
         assert np.all(gap >= lb - 1e-18)
         res = []
         ut = np.tile(rng.normal(size=3) * 1e-9, (n_p, 1)) if trial % 2 else np.zeros((n_p, 3))
@@ -386,7 +397,7 @@ def test_gap_bounds_are_lower_bounds_and_skipping_changes_nothing():
                     np.zeros(n_p, np.int64), np.zeros(n_p), np.zeros(n_p), 0, False, a["drop_end"], a["nbr_node"], st["ut"], st["slip"], st["off"],
                     1.0, 1.0, 1e3, 5e2, 0.1, 0.3, 0.3, 1e-8, st["p_fn"], st["p_ft"], st["p_n"], st["p_s"], st["p_t"],
                     st["p_gap"], st["p_fd"])
-            e = (K._pair_forces(*args, g_ref, disp_el, 1.0, np.empty((2, n_p))) if bounds
+            e = (K._pair_forces(*args, g_ref, disp_el, sigma, np.empty((2, n_p))) if bounds
                  else K._pair_forces(*args, np.full(n_p, -np.inf), np.zeros(len(el)), 1.0, np.empty((2, n_p))))
             res.append((e, st))
         (e0, s0), (e1, s1) = res
