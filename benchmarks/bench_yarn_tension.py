@@ -88,6 +88,7 @@ t, tc = time.perf_counter(), time.process_time()
 sim.step(n_steps)
 w, wc = time.perf_counter() - t, time.process_time() - tc
 e = sim.energies()
+t_search, t_force = (c.search_time_s, c.force_time_s) if c is not None else (0.0, 0.0)  # (the window's)
 # a pair-list rebuild (the broad phase) rarely happens in the first steps; time three forced ones
 rebuild_s, skin_m, n_rb0 = 0.0, 0.0, 0
 if c is not None:
@@ -107,15 +108,18 @@ if sys.argv[8] == "full" and c is not None:  # on to 30 %: count and time the re
         rb_cpu[0] += time.process_time() - t
     c._rebuild = _timed
     n0, tc0 = int(c.n_rebuilds), time.process_time()
-    k = 0
-    while sim.t < case.t_end_s:
-        sim.step(100)
-        k += 100
+    k, stop = 0, ""
+    try:
+        while sim.t < case.t_end_s:
+            sim.step(100)
+            k += 100
+    except Exception as err:  # a solver stop (e.g. the energy check): report the run up to it
+        stop = str(err).split(":")[0][:60]
     # all rebuilds from t = 0 (not the first build nor the 3 forced ones) over all steps; the
     # forced ones (above) sit between the window and this run
     full = {"full_steps": warm + n_steps + k, "full_rebuilds": n_rb_warm - 1 + n_rb0 + int(c.n_rebuilds) - n0,
             "full_cpu_s": time.process_time() - tc0 + wc, "full_rebuild_cpu_s": rb_cpu[0],
-            "full_rebuilds_timed": int(c.n_rebuilds) - n0, "full_strain": case.strain_of_t(sim.t)}
+            "full_rebuilds_timed": int(c.n_rebuilds) - n0, "full_strain": case.strain_of_t(sim.t), "full_stop": stop}
     del c._rebuild
 ms = sim.mass_scaling if hasattr(sim, "mass_scaling") else 1e9
 mat = sim.system.material
@@ -126,8 +130,8 @@ print(json.dumps({"elements": int(sim.system.n_elements), "fibres": int(geo.n_fi
                   "t_geometry_s": t_geo, "t_build_s": t_build, "steps": n_steps, "dt_s": sim.dt, "dt_axial_s": dt_ax * sim.dt_safety,
                   "dt_beam_s": dt_beam * sim.dt_safety, "dt_contact_s": dt_contact * sim.dt_safety,
                   "t_end_s": case.t_end_s, "wall_us_step": w / n_steps * 1e6, "us_step": wc / n_steps * 1e6,
-                  "wall_fraction_search": (c.search_time_s / w) if c else 0.0,
-                  "wall_fraction_force": (c.force_time_s / w) if c else 0.0,
+                  "wall_fraction_search": (t_search / w) if c else 0.0,
+                  "wall_fraction_force": (t_force / w) if c else 0.0,
                   "pairs": int(c.n_pairs) if c else 0,
                   "energy_err": e["energy_balance_error"], "ke_ratio": e["kinetic_internal_ratio"],
                   "strain_reached": case.strain_of_t(sim.t), "rebuild_s": rebuild_s, "skin_m": skin_m,
@@ -226,13 +230,15 @@ def main(argv=None) -> int:
                       f"{(n30 * c['wall_us_step'] * 1e-6 + c['rebuilds_30'] * c['rebuild_s']) / 60:>9.1f}"
                       + (f" {c['full_rebuilds']:>7} {c['full_rebuild_cpu_s'] / max(c['full_rebuilds'], 1) * 1e3:>10.1f}"
                          f" {c['full_cpu_s'] / 60:>8.2f}" if "full_rebuilds" in c else f" {'-':>7} {'-':>10} {'-':>8}")
-                      + f" {root.name:>12}", flush=True)
+                      + f" {root.name:>12}"
+                      + (f"  (run to 30 % stopped at strain {c['full_strain']:.3f}, step {c['full_steps']}: "
+                         f"{c['full_stop']})" if c.get("full_stop") else ""), flush=True)
     print("rest us = total − contact search − contact pair forces (beams, integration, bookkeeping); beams us = "
           "the same geometry without contact; search us = the per-step skin test (+ rebuilds in the window); "
           "rebuilds = pair-list rebuilds to 30 % (0.335 L / (skin/2), counted on complete 1 mm runs), each "
           "costing 'rebuild ms' (3 forced, timed); proj min = steps30% × total us + rebuilds × rebuild ms; "
           "with --full: rebuilds = measured per step × steps30%, rb meas / rb ms meas = rebuilds counted and their "
-          "mean CPU time in the run on to 30 % (after the window), full min = CPU time of the window and the run on to 30 % (not the build, the warm-up or the 3 forced rebuilds)")
+          "mean CPU time in the run on to 30 % (after the window), full min = CPU time of the window and the run on to 30 % (not the build, the warm-up or the 3 forced rebuilds); a run stopped by the solver counts up to its stop")
     return 0
 
 
