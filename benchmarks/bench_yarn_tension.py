@@ -33,6 +33,16 @@ the cheapest; penalty_scale 0.4 (beam-limited dt) went unstable after 850 steps 
 yarn; parallel kernels gave no gain on the shared machine. Check of the projection: the complete
 1 mm run to 30 % took 1,779 steps, 134 rebuilds and 44.6 s CPU (0.74 min); projected 0.7 min.
 
+Measured 2026-12-15 06:37-06:44 (load ≈ 1-1.8; old = 827f861, new = the relative skin test and the
+cheaper rebuild, interleaved with ``--code-root``): rebuild CPU time (counted in the runs on to 30 %)
+106 → 46 ms at 1 mm (19,111 elements), 353 → 150 ms at 3 mm, and 3 forced 1,954 → 812 ms at 15 mm
+(288,123 elements): 2.3-2.4x. The number of rebuilds is about unchanged (1 mm to 30 %: 136 → 135;
+3 mm: 160 → 157 in the 2,320 steps both codes ran before the energy check stopped them at 13 %
+strain): the skin is used up by relative motion of neighbouring fibres (KE/U ≈ 1.2: the run is
+dynamic; free fibre ends move ~0.3 μm per step), not by the stretch, which the affine test removes.
+15 mm, rebuilds projected at the 1 mm rate (0.0756 per step): 115 → 74 min (2,007 rebuilds of 1.95
+→ 0.81 s; per step 112 → 106 ms: skin test 4.6 → 9.4, pair forces 81 → 73).
+
 Usage::
 
     nice python benchmarks/bench_yarn_tension.py                      # 1, 3 and 15 mm, 200 steps

@@ -17,7 +17,9 @@ Model
   be negative while ``sigma skin - (1 - sigma) R_hi - 2 rho > 0`` (derivation:
   :func:`solver._kernels.contact._affine_skin_test`). A uniformly stretched
   yarn then keeps its list; the old test (every node within ``skin/2`` of a
-  common translation) is the case F = I. Each step, a pair whose bound
+  common translation) is the case F = I. (On the ring-spun yarn's tension run
+  the rebuild count is about unchanged: relative motion of neighbouring fibres in
+  the dynamic run, not the stretch, uses the skin; ``bench_yarn_tension.py``.) Each step, a pair whose bound
   ``sigma (g_ref + R) - R - rho_i - rho_j`` from its gap at the build is still
   positive is skipped without a closest-point computation (it cannot act).
 * Narrow phase: closest points of the two centreline segments (robust for

@@ -204,11 +204,12 @@ def _surface_distance(x, elements, radius, i, j):
 
 
 @njit(cache=True)
-def _displacement_moments(x, x_ref, xc, out):
+def _displacement_moments(x, x_ref, xc, out, cross):
     """Moments of the node displacements ``u = x - x_ref`` for the affine fit of the skin test.
 
-    ``out`` (6, 3) receives ``sum (x_ref - xc) u^T`` (rows 0-2), ``sum u`` (row 3) and the
-    componentwise min and max of u (rows 4, 5). Returns the largest ``|u|^2`` [m^2].
+    ``out`` (6, 3) receives ``sum (x_ref - xc) u^T`` (rows 0-2, only if ``cross``, else 0),
+    ``sum u`` (row 3) and the componentwise min and max of u (rows 4, 5). Returns the largest
+    ``|u|^2`` [m^2].
     """
     for a in range(6):
         for b in range(3):
@@ -221,11 +222,12 @@ def _displacement_moments(x, x_ref, xc, out):
         u0 = x[q, 0] - x_ref[q, 0]
         u1 = x[q, 1] - x_ref[q, 1]
         u2 = x[q, 2] - x_ref[q, 2]
-        for a in range(3):
-            r = x_ref[q, a] - xc[a]
-            out[a, 0] += r * u0
-            out[a, 1] += r * u1
-            out[a, 2] += r * u2
+        if cross:
+            for a in range(3):
+                r = x_ref[q, a] - xc[a]
+                out[a, 0] += r * u0
+                out[a, 1] += r * u1
+                out[a, 2] += r * u2
         out[3, 0] += u0
         out[3, 1] += u1
         out[3, 2] += u2
@@ -257,14 +259,13 @@ def _map_residual_max(x, x_ref, xc, maps_at, maps_b, out):
     Map m predicts ``u = (x_ref - xc) maps_at[m] + maps_b[m]``; ``out[m]`` receives
     ``max_q |u_q - prediction|^2`` [m^2] (see :func:`_map_residuals`).
     """
-    n_map = maps_at.shape[0]
-    for m in range(n_map):
-        out[m] = 0.0
-    for q in range(x.shape[0]):
-        for m in range(n_map):
-            r2 = _residual2(x, x_ref, xc, maps_at[m], maps_b[m], q)
-            if r2 > out[m]:
-                out[m] = r2
+    for m in range(maps_at.shape[0]):
+        at = maps_at[m]  # (views taken once per map: a view per node cost more than the arithmetic)
+        b = maps_b[m]
+        worst = 0.0
+        for q in range(x.shape[0]):
+            worst = max(worst, _residual2(x, x_ref, xc, at, b, q))
+        out[m] = worst
 
 
 @njit(cache=True)
@@ -301,7 +302,8 @@ def _affine_skin_test(x, x_ref, xc, minv, skin, r_hi, r_lo, elements, node_disp,
     (``R_hi``, ``R_lo`` the largest and smallest ``r_i + r_j``). Maps tried: ``F = I`` with c = 0,
     ``F = I`` with c the centre of the displacements' box (a common translation), and the
     least-squares affine fit ``u = (X - xc) at + b`` (a uniform stretch with lateral contraction:
-    what a pulled yarn does). The one with the largest bound is kept: ``node_disp`` (N,) and
+    what a pulled yarn does), the fit only once the translations fail (cost: most steps need
+    just the translations' passes). The one with the largest bound is kept: ``node_disp`` (N,) and
     ``out_el`` (E,) receive its residuals per node and per element (the per-pair skip bounds of
     :func:`_pair_forces`).
 
@@ -315,10 +317,24 @@ def _affine_skin_test(x, x_ref, xc, minv, skin, r_hi, r_lo, elements, node_disp,
     (bound_m, sigma) : the skin bound above [m] (rebuild when it is not positive) and the
     kept map's sigma (1 for the translations).
     """
-    m0 = _displacement_moments(x, x_ref, xc, mom)
     n = x.shape[0]
     maps_at = np.zeros((2, 3, 3))
     maps_b = np.zeros((2, 3))
+    # first the translations alone (as cheap as a translation-only test): most steps end here
+    m0 = _displacement_moments(x, x_ref, xc, mom, False)
+    for d in range(3):
+        maps_b[0, d] = 0.5 * (mom[4, d] + mom[5, d]) if n > 0 else 0.0
+    res2 = np.zeros(2)
+    _map_residual_max(x, x_ref, xc, maps_at[:1], maps_b[:1], res2)
+    rho = np.sqrt(min(m0, res2[0]))
+    if skin - 2.0 * rho > _SKIN_TOL * skin:
+        if m0 <= res2[0]:  # (the same choice as below)
+            maps_b[0, 0] = 0.0
+            maps_b[0, 1] = 0.0
+            maps_b[0, 2] = 0.0
+        _map_residuals(x, x_ref, xc, maps_at[0], maps_b[0], elements, node_disp, out_el)
+        return skin - 2.0 * rho, 1.0
+    m0 = _displacement_moments(x, x_ref, xc, mom, True)
     for d in range(3):
         maps_b[0, d] = 0.5 * (mom[4, d] + mom[5, d]) if n > 0 else 0.0
         maps_b[1, d] = mom[3, d] / n if n > 0 else 0.0
