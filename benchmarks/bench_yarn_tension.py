@@ -40,8 +40,11 @@ cheaper rebuild, interleaved with ``--code-root``): rebuild CPU time (counted in
 3 mm: 160 → 157 in the 2,320 steps both codes ran before the energy check stopped them at 13 %
 strain): the skin is used up by relative motion of neighbouring fibres (KE/U ≈ 1.2: the run is
 dynamic; free fibre ends move ~0.3 μm per step), not by the stretch, which the affine test removes.
-15 mm, rebuilds projected at the 1 mm rate (0.0756 per step): 115 → 74 min (2,007 rebuilds of 1.95
-→ 0.81 s; per step 112 → 106 ms: skin test 4.6 → 9.4, pair forces 81 → 73).
+15 mm, rebuilds projected at the 1 mm rate (0.0756 per step, ``--rebuilds-per-step 0.0756``): 115 → 74
+min (2,007 rebuilds of 1.95 → 0.81 s; per step 112 → 106 ms, skin test 4.6 → 9.4 ms, pair forces
+81 → 73 ms: within the run-to-run noise); after the affine fit was made lazy (only once the
+translations fail), a second run (06:49-06:54, load ≈ 0.2-0.8): 103 → 76 min (rebuilds 1.73 → 0.88 s,
+per step 102 → 105 ms, skin test 4.2 → 7.5 ms, pair forces 74.5 → 73.8 ms).
 
 Usage::
 
