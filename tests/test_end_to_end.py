@@ -91,19 +91,24 @@ def test_solver_migration_on_frame0_matches_the_stage(demo):
     migration factor K, a ratio of small differences, is dominated by a few fibres: measured
     means 0.68 vs 0.89 /mm with one hair-like fibre at 1.06 vs 4.95, medians 0.56 vs 0.42.
     """
-    import pandas as pd
+    import csv
+
+    def rows(path):
+        with open(path, newline="") as fh:
+            return list(csv.DictReader(fh))
 
     out, s = demo
-    stage = pd.read_csv(out / "migration.csv").set_index("fibre_id")
-    k_stage = float(stage["migration_factor_per_mm"].median())
+    stage = {int(r["fibre_id"]): r for r in rows(out / "migration.csv")}
+    k_stage = float(np.median([float(r["migration_factor_per_mm"]) for r in stage.values()]))
     for rotation in ("restricted", "free"):
-        d = pd.read_csv(out / f"results_{rotation}" / "per_fibre.csv")
-        d0 = d[d["record"] == d["record"].min()].set_index("fibre_id")
-        both = stage.index.intersection(d0.index)
-        assert len(both) == len(stage)
-        dy = (d0.loc[both, "mean_fibre_position"] - stage.loc[both, "mean_fibre_position"]).abs()
+        per_fibre = rows(out / f"results_{rotation}" / "per_fibre.csv")
+        first = min(int(r["record"]) for r in per_fibre)
+        d0 = {int(r["fibre_id"]): r for r in per_fibre if int(r["record"]) == first}
+        assert set(d0) == set(stage)
+        dy = np.array([abs(float(d0[f]["mean_fibre_position"]) - float(stage[f]["mean_fibre_position"]))
+                       for f in stage])
         assert dy.mean() < 0.05 and dy.max() < 0.25
-        k0 = float(d0.loc[both, "migration_factor_per_mm"].median())
+        k0 = float(np.median([float(d0[f]["migration_factor_per_mm"]) for f in stage]))
         assert k0 == pytest.approx(k_stage, rel=0.5)
         assert s["stages"][f"yarn-tension-{rotation}"]["initial_mean_migration_factor_per_mm"] < 2 * \
             s["stages"]["migration"]["mean_migration_factor_per_mm"]
