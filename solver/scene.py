@@ -347,20 +347,26 @@ class ContactConfig:
         them out over the first 5 % of the run.
     skin_um : float, optional
         Verlet skin of the contact search (μm): pairs closer than the radii plus the skin are
-        listed, and the list is rebuilt once a node moved half the skin. Default (none): the
-        mean fibre radius. Larger: fewer rebuilds, more listed pairs.
+        listed, and the list is rebuilt once the motion since the last build could close the
+        skin (a bound on the relative motion, see :class:`solver.BeamContact`). Default (none):
+        the mean fibre radius. Larger: fewer rebuilds, more listed pairs.
+    pairing : {"groups", "nodes"}
+        How segment pairs become contacts (:class:`solver.BeamContact`): ``"groups"`` (default,
+        a continuous contact potential for kinked tracked fibres) or ``"nodes"`` (node rules).
     """
 
     friction: float = 0.3
     penalty_scale: float = 1.0
     overclosure: str = "keep"
     skin_um: float | None = None
+    pairing: str = "groups"
 
     def __post_init__(self) -> None:
         _num("contact", "skin_um", self.skin_um, lo=0, lo_open=True, unit="μm", allow_none=True)
         _num("contact", "friction", self.friction, lo=0, hi=2)
         _num("contact", "penalty_scale", self.penalty_scale, lo=0, lo_open=True)
         _choice("contact", "overclosure", self.overclosure, ("keep", "report", "ramp"))
+        _choice("contact", "pairing", self.pairing, ("groups", "nodes"))
 
 
 @dataclass(frozen=True)

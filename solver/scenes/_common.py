@@ -62,10 +62,10 @@ def contact_providers(scene: Scene, t_end_s: float = 1.0) -> list:
     from ..contact import BeamContact
 
     c = scene.contact
-    # "groups": a continuous contact potential, so the energy balance closes for kinked,
+    # default "groups": a continuous contact potential, so the energy balance closes for kinked,
     # nearly parallel tracked fibres (the node rules switch contacts at depth there)
     kw = {"friction": c.friction, "penalty_scale": c.penalty_scale, "overclosure": c.overclosure,
-          "pairing": "groups"}
+          "pairing": c.pairing}
     if c.skin_um is not None:
         kw["skin_m"] = c.skin_um * 1e-6
     if c.overclosure == "ramp":

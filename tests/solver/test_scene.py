@@ -82,6 +82,7 @@ def test_examples_validate(examples):
         ({"output": {"fibres": "friction"}}, "[output] fibres must be a list of strings"),
         ({"output": {"frames": 2.5}}, "[output] frames must be an integer"),
         ({"contact": {"friction": -1}}, "[contact] friction must be ≥ 0"),
+        ({"contact": {"pairing": "edges"}}, "[contact] pairing = 'edges' is not allowed; use one of: 'groups', 'nodes'"),
         ({"material": {"name": "steel"}}, "[material] name = 'steel' is not allowed; use one of: 'PET', 'carbon'"),
         ({"material": {"E1_Pa": 0}}, "[material] E1_Pa must be > 0"),
         ({"geometry": {"helix": {"n_fibres": 0}}}, "[geometry.helix] n_fibres must be ≥ 1"),
@@ -142,3 +143,14 @@ def test_toml_round_trip_and_overrides(tmp_path):
         s.with_overrides({"load.end_rotation": "sideways"})
     nc = scene_from_dict({"geometry": {"helix": {}}}).with_overrides({"contact.friction": 0.5})
     assert nc.contact.friction == 0.5
+
+
+def test_contact_pairing_key_reaches_the_contact_provider():
+    from solver.scenes._common import contact_providers
+
+    for pairing in ("groups", "nodes"):
+        sc = scene_from_dict({"geometry": {"helix": {}}, "contact": {"pairing": pairing}})
+        assert sc.contact.pairing == pairing
+        (prov,) = contact_providers(sc, 1.0)
+        assert prov.pairing == pairing
+    assert scene_from_dict({"geometry": {"helix": {}}, "contact": {}}).contact.pairing == "groups"
