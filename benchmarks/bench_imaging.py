@@ -245,15 +245,7 @@ def part_phantom_separation(args):
     from ct2fibre.preprocess import preprocess, separation_score
 
     ph = make_phantom("tiny", seed=0)
-    vs, nz = ph.voxel_um, ph.shape[0]
-    c = np.full((nz, len(ph.fibres), 2), np.nan)
-    r = np.zeros(len(ph.fibres))
-    for i, f in enumerate(ph.fibres):
-        k = np.round(f.points_um[:, 2] / vs).astype(int)
-        ok = (k >= 0) & (k < nz)
-        c[k[ok], i, 0] = f.points_um[ok, 1] / vs
-        c[k[ok], i, 1] = f.points_um[ok, 0] / vs
-        r[i] = np.median(f.radius_um) / vs
+    c, r = ph.truth_sections_px()
     rows = []
     mask = preprocess(ph.volume, watershed=False).mask
     raw = np.stack([cv2.connectedComponents(s.view(np.uint8), connectivity=8)[1] for s in mask])
@@ -264,7 +256,7 @@ def part_phantom_separation(args):
                      ("no median, h 0.5 px", {"median_size": 1})]:
         rows.append([name, separation_score(preprocess(ph.volume, labels=True, **kw).labels, c, r)])
     print(f"## Separation quality on the tiny phantom ({ph.shape}, {len(ph.fibres)} fibres, min gap "
-          f"{ph.params.min_gap_um} um = {ph.params.min_gap_um / vs:.1f} px)\n")
+          f"{ph.params.min_gap_um} um = {ph.params.min_gap_um / ph.voxel_um:.1f} px)\n")
     table([[n, s["n"], f"{s['one_label']:.3f}", f"{s['merged']:.3f}", f"{s['split']:.3f}", f"{s['missed']:.3f}"]
            for n, s in rows], ["preprocess", "sections", "one label", "merged", "split", "missed"])
 

@@ -1,12 +1,14 @@
 """Numba kernel shared by the model builder (overclosure) and the solver (contact): the closest
-points of two line segments. Any length unit; plain floats in, parameters out.
+points of two line segments (plain floats in, parameters out) and the centreline distance of
+two elements of a node array. Any length unit.
 """
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
-__all__ = ["clamp01", "segment_closest_params"]
+__all__ = ["clamp01", "segment_closest_params", "segment_pair_distance"]
 
 #: sin² of the angle below which two segments count as parallel
 PARALLEL_SIN2 = 1e-6
@@ -73,3 +75,23 @@ def segment_closest_params(p0x, p0y, p0z, p1x, p1y, p1z, q0x, q0y, q0z, q1x, q1y
         t = 1.0
         s = clamp01((b - c) / a)
     return s, t
+
+
+@njit(cache=True)
+def segment_pair_distance(x, elements, i, j):
+    """Closest points of elements i and j and the distance between their centrelines.
+
+    ``x`` (N, 3) node positions, ``elements`` (E, 2) node indices. Returns ``(s, t, d)``:
+    the parameters of :func:`segment_closest_params` on each element and the distance
+    (same unit as ``x``).
+    """
+    a0 = elements[i, 0]
+    a1 = elements[i, 1]
+    b0 = elements[j, 0]
+    b1 = elements[j, 1]
+    s, t = segment_closest_params(x[a0, 0], x[a0, 1], x[a0, 2], x[a1, 0], x[a1, 1], x[a1, 2],
+                                  x[b0, 0], x[b0, 1], x[b0, 2], x[b1, 0], x[b1, 1], x[b1, 2])
+    dx = (x[a0, 0] + s * (x[a1, 0] - x[a0, 0])) - (x[b0, 0] + t * (x[b1, 0] - x[b0, 0]))
+    dy = (x[a0, 1] + s * (x[a1, 1] - x[a0, 1])) - (x[b0, 1] + t * (x[b1, 1] - x[b0, 1]))
+    dz = (x[a0, 2] + s * (x[a1, 2] - x[a0, 2])) - (x[b0, 2] + t * (x[b1, 2] - x[b0, 2]))
+    return s, t, np.sqrt(dx * dx + dy * dy + dz * dz)

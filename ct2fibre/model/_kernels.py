@@ -11,23 +11,13 @@ import numpy as np
 from numba import njit, prange
 
 from .._shared._segment_kernels import segment_closest_params as _closest_params
+from .._shared._segment_kernels import segment_pair_distance
 
 
 @njit(cache=True)
 def _segment_distance(nodes, elements, e1, e2):
     """Distance between the centrelines of elements e1 and e2 (closest points)."""
-    a = elements[e1, 0]
-    b = elements[e1, 1]
-    c = elements[e2, 0]
-    d = elements[e2, 1]
-    s, t = _closest_params(
-        nodes[a, 0], nodes[a, 1], nodes[a, 2], nodes[b, 0], nodes[b, 1], nodes[b, 2],
-        nodes[c, 0], nodes[c, 1], nodes[c, 2], nodes[d, 0], nodes[d, 1], nodes[d, 2],
-    )
-    dx = (nodes[a, 0] + s * (nodes[b, 0] - nodes[a, 0])) - (nodes[c, 0] + t * (nodes[d, 0] - nodes[c, 0]))
-    dy = (nodes[a, 1] + s * (nodes[b, 1] - nodes[a, 1])) - (nodes[c, 1] + t * (nodes[d, 1] - nodes[c, 1]))
-    dz = (nodes[a, 2] + s * (nodes[b, 2] - nodes[a, 2])) - (nodes[c, 2] + t * (nodes[d, 2] - nodes[c, 2]))
-    return np.sqrt(dx * dx + dy * dy + dz * dz)
+    return segment_pair_distance(nodes, elements, e1, e2)[2]
 
 
 @njit(cache=True, parallel=True)

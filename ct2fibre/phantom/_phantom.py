@@ -79,6 +79,28 @@ class Phantom:
         p = self.params
         return (int(p.n_slices), int(p.height_px), int(p.width_px))
 
+    def truth_sections_px(self) -> tuple[np.ndarray, np.ndarray]:
+        """Truth fibre cross-sections per slice, in pixels (the input of
+        :func:`ct2fibre.preprocess.separation_score`).
+
+        Returns
+        -------
+        centres : (Z, F, 2) float64
+            Centre (row, col) of fibre f in slice z [px]; NaN where the fibre is absent.
+        radius : (F,) float64
+            Median radius of each fibre [px].
+        """
+        vs, nz = self.voxel_um, self.shape[0]
+        c = np.full((nz, len(self.fibres), 2), np.nan)
+        r = np.zeros(len(self.fibres))
+        for i, f in enumerate(self.fibres):
+            k = np.round(f.points_um[:, 2] / vs).astype(int)
+            ok = (k >= 0) & (k < nz)
+            c[k[ok], i, 0] = f.points_um[ok, 1] / vs
+            c[k[ok], i, 1] = f.points_um[ok, 0] / vs
+            r[i] = np.median(f.radius_um) / vs
+        return c, r
+
 
 def make_phantom(
     preset: str = "tiny",

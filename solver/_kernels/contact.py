@@ -40,6 +40,7 @@ from numba import njit, prange  # noqa: F401  (prange: serial range in non-paral
 
 from ct2fibre._shared._segment_kernels import PARALLEL_SIN2 as _PARALLEL_SIN2
 from ct2fibre._shared._segment_kernels import segment_closest_params as _closest_params
+from ct2fibre._shared._segment_kernels import segment_pair_distance as _segment_pair_distance
 
 
 @njit(cache=True)
@@ -147,30 +148,10 @@ def _deeper_past_node(px, py, pz, fx, fy, fz, cx, cy, cz, q0x, q0y, q0z, q1x, q1
 
 
 @njit(cache=True)
-def _closest_params_idx(x, a0, a1, b0, b1):
-    return _closest_params(
-        x[a0, 0], x[a0, 1], x[a0, 2], x[a1, 0], x[a1, 1], x[a1, 2],
-        x[b0, 0], x[b0, 1], x[b0, 2], x[b1, 0], x[b1, 1], x[b1, 2],
-    )
-
-
-@njit(cache=True)
 def _segment_distances(x, elements, pairs, out_s, out_t, out_d):
     """Closest-point parameters and centreline distance for each pair (testing, diagnostics)."""
     for k in range(pairs.shape[0]):
-        i = pairs[k, 0]
-        j = pairs[k, 1]
-        a0 = elements[i, 0]
-        a1 = elements[i, 1]
-        b0 = elements[j, 0]
-        b1 = elements[j, 1]
-        s, t = _closest_params_idx(x, a0, a1, b0, b1)
-        dx = (x[a0, 0] + s * (x[a1, 0] - x[a0, 0])) - (x[b0, 0] + t * (x[b1, 0] - x[b0, 0]))
-        dy = (x[a0, 1] + s * (x[a1, 1] - x[a0, 1])) - (x[b0, 1] + t * (x[b1, 1] - x[b0, 1]))
-        dz = (x[a0, 2] + s * (x[a1, 2] - x[a0, 2])) - (x[b0, 2] + t * (x[b1, 2] - x[b0, 2]))
-        out_s[k] = s
-        out_t[k] = t
-        out_d[k] = np.sqrt(dx * dx + dy * dy + dz * dz)
+        out_s[k], out_t[k], out_d[k] = _segment_pair_distance(x, elements, pairs[k, 0], pairs[k, 1])
 
 
 @njit(cache=True)
@@ -192,15 +173,7 @@ def _excluded(i, j, elements, elem_fibre, elem_s_lo, elem_s_hi, radius, exclusio
 @njit(cache=True)
 def _surface_distance(x, elements, radius, i, j):
     """Distance between the surfaces of segments i and j (negative: overlap) [m]."""
-    a0 = elements[i, 0]
-    a1 = elements[i, 1]
-    b0 = elements[j, 0]
-    b1 = elements[j, 1]
-    s, t = _closest_params_idx(x, a0, a1, b0, b1)
-    dx = (x[a0, 0] + s * (x[a1, 0] - x[a0, 0])) - (x[b0, 0] + t * (x[b1, 0] - x[b0, 0]))
-    dy = (x[a0, 1] + s * (x[a1, 1] - x[a0, 1])) - (x[b0, 1] + t * (x[b1, 1] - x[b0, 1]))
-    dz = (x[a0, 2] + s * (x[a1, 2] - x[a0, 2])) - (x[b0, 2] + t * (x[b1, 2] - x[b0, 2]))
-    return np.sqrt(dx * dx + dy * dy + dz * dz) - radius[i] - radius[j]
+    return _segment_pair_distance(x, elements, i, j)[2] - radius[i] - radius[j]
 
 
 @njit(cache=True)

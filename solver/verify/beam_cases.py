@@ -120,19 +120,25 @@ def cantilever_small(quick: bool) -> list[dict]:
     The beam is a Timoshenko beam: its shear compliance P L / kGA (0.07 % here) is part of
     the reported error, which therefore levels off at that value.
     """
-    out = []
     sec = _sec()
     L = 100 * R
     P = 1e-4 * 3 * sec["EI"] / L**2
     exact = P * L**3 / (3 * sec["EI"])
+    return _cantilever("cantilever-small", quick, L, P, 1e-4, 1.5e-4, exact, 5e-3,
+                       f"shear part P L/kGA = {P * L / sec['kGA'] / exact:.2%} of EB")
+
+
+def _cantilever(case, quick, L, P, t_ramp, t_settle, exact, tol, note):
+    """Clamped cantilever of ``L`` [m] with a transverse tip load ``P`` [N] ramped over ``t_ramp``
+    [s], settled quasi-statically; one row per refinement level: tip deflection against ``exact``."""
+    out = []
     for n in _levels(quick, [5, 10, 20, 40]):
         t0 = time.perf_counter()
         s = _straight(n, L)
         sim = Simulation(s, bcs=[FixedNodes([0]), NodalLoad([n], force_N=(P, 0, 0),
-                                                            amplitude=SmoothRamp.unit(1e-4))], quasi_static=True, max_kinetic_ratio=QS_KE)
-        d = _settle(sim, 1.5e-4, lambda sm: sm.x[n, 0], rtol=1e-6)
-        out.append(_row("cantilever-small", n, sim, d, exact, 5e-3, t0,
-                        note=f"shear part P L/kGA = {P * L / sec['kGA'] / exact:.2%} of EB"))
+                                                            amplitude=SmoothRamp.unit(t_ramp))], quasi_static=True, max_kinetic_ratio=QS_KE)
+        d = _settle(sim, t_settle, lambda sm: sm.x[n, 0], rtol=1e-6)
+        out.append(_row(case, n, sim, d, exact, tol, t0, note=note))
     return out
 
 
@@ -155,21 +161,13 @@ def elastica_tip(alpha: float) -> tuple[float, float]:
 
 def cantilever_elastica(quick: bool) -> list[dict]:
     """Large-deflection cantilever, P L^2 / EI = 3 (tip rotation ~ 62 deg): elastica tip deflection."""
-    out = []
     sec = _sec()
     L = 100 * R
     alpha = 3.0
     P = alpha * sec["EI"] / L**2
     exact = elastica_tip(alpha)[0] * L
-    for n in _levels(quick, [5, 10, 20, 40]):
-        t0 = time.perf_counter()
-        s = _straight(n, L)
-        sim = Simulation(s, bcs=[FixedNodes([0]), NodalLoad([n], force_N=(P, 0, 0),
-                                                            amplitude=SmoothRamp.unit(2e-4))], quasi_static=True, max_kinetic_ratio=QS_KE)
-        d = _settle(sim, 2.5e-4, lambda sm: sm.x[n, 0], rtol=1e-6)
-        out.append(_row("cantilever-elastica", n, sim, d, exact, 1e-2, t0,
-                        note=f"PL^2/EI = {alpha:g}, exact tip x/L = {exact / L:.5f}"))
-    return out
+    return _cantilever("cantilever-elastica", quick, L, P, 2e-4, 2.5e-4, exact, 1e-2,
+                       f"PL^2/EI = {alpha:g}, exact tip x/L = {exact / L:.5f}")
 
 
 # --------------------------------------------------------------------------- torsion

@@ -15,22 +15,8 @@ def ph():
     return phantom.make_phantom("tiny", seed=0)
 
 
-def _truth_sections(ph):
-    """(Z, F, 2) truth fibre centres (row, col) px per slice (NaN where absent) and (F,) radii px."""
-    vs, nz = ph.voxel_um, ph.shape[0]
-    c = np.full((nz, len(ph.fibres), 2), np.nan)
-    r = np.zeros(len(ph.fibres))
-    for i, f in enumerate(ph.fibres):
-        k = np.round(f.points_um[:, 2] / vs).astype(int)
-        ok = (k >= 0) & (k < nz)
-        c[k[ok], i, 0] = f.points_um[ok, 1] / vs
-        c[k[ok], i, 1] = f.points_um[ok, 0] / vs
-        r[i] = np.median(f.radius_um) / vs
-    return c, r
-
-
 def test_watershed_separation_on_phantom(ph):
-    c, r = _truth_sections(ph)
+    c, r = ph.truth_sections_px()
     no_median = separation_score(preprocess(ph.volume, median_size=1, labels=True).labels, c, r)
     assert no_median["one_label"] > 0.97
     # the study's 3x3 median closes the 0.4 px gaps of the phantom's packed fibres, so part
