@@ -74,6 +74,8 @@ __all__ = ["BeamContact", "contact_radii", "group_side_weights"]
 logger = logging.getLogger(__name__)
 
 _OVERCLOSURE_MODES = ("report", "keep", "ramp")
+#: default soft-minimum width of a group, as a fraction of the mean contact radius (BeamContact smoothing_m)
+_SMOOTHING_RADII = 0.01
 
 
 def _input_error(msg: str) -> Exception:
@@ -317,6 +319,20 @@ class BeamContact:
         (:func:`group_side_weights`): one coarse element has many contacts at once, and
         their single minimum would hop between them. Scenes (tracked yarns, bundles) use
         ``"groups"``; the capstan-fibre verification case runs both.
+    smoothing_m : float, optional
+        With ``pairing="groups"``: width w [m] of the soft minimum of a group's gaps,
+        ``M = -w log(1 + sum_k (exp(-min(g_k, 0) / w) - 1))`` (see ``_pair_forces``); the
+        group's force is shared by its penetrating pairs with weights ∝ ``exp(-g_k / w)``.
+        Default: 1 % of the mean contact radius (0.05 μm for 5 μm fibres); 0: the hard
+        minimum (one pair per group).
+        Near-parallel fibres in line contact have many pairs of nearly equal gap; a hard
+        minimum hops between them (on a 3 mm ring-spun yarn about one active contact in
+        eight changed its minimising pair per step), and each hop is a kink of the contact
+        potential that the explicit step crosses with an error; the errors do not cancel:
+        the energy balance drifted by 1.6 % by 8.5 % strain at the default step, and ∝ dt³.
+        The soft minimum is smooth in the gaps of penetrating pairs and continuous where a pair
+        starts to penetrate (its share then is at most ``e^-1 kn w``); deeper than a few w it
+        is the hard minimum minus at most ``w log n`` for n equal pairs.
     parallel : bool, optional
         Run the pair kernel on numba threads (same results). Default: serial. On 2 idle
         cores a 3 mm ring-spun yarn (57,537 elements) took 27.6 ms CPU (about 21 ms wall) per
@@ -354,8 +370,8 @@ class BeamContact:
                  stiffness_N_m: float | None = None, tangential_ratio: float = 0.5,
                  damping_ratio: float = 0.1, exclusion_radii: float = 2.0,
                  overclosure: str = "report", overclosure_ramp_s: float | None = None,
-                 contact_radius: str = "fibre", pairing: str = "nodes", parallel: bool | None = None,
-                 name: str = "contact") -> None:
+                 contact_radius: str = "fibre", pairing: str = "nodes", smoothing_m: float | None = None,
+                 parallel: bool | None = None, name: str = "contact") -> None:
         self.friction = _positive("friction", friction, allow_zero=True)
         self.friction_static = (self.friction if friction_static is None
                                 else _positive("friction_static", friction_static, allow_zero=True))
@@ -366,6 +382,7 @@ class BeamContact:
         self._k_user = None if stiffness_N_m is None else _positive("stiffness_N_m", stiffness_N_m)
         self.tangential_ratio = _positive("tangential_ratio", tangential_ratio)
         self.damping_ratio = _positive("damping_ratio", damping_ratio, allow_zero=True)
+        self.smoothing_m = None if smoothing_m is None else _positive("smoothing_m", smoothing_m, allow_zero=True)
         self.exclusion_radii = _positive("exclusion_radii", exclusion_radii, allow_zero=True)
         if overclosure not in _OVERCLOSURE_MODES:
             raise _input_error(f"overclosure must be one of {_OVERCLOSURE_MODES}, got {overclosure!r}")
@@ -409,6 +426,9 @@ class BeamContact:
         self.stiffness_N_m = (self._k_user if self._k_user is not None
                               else default_stiffness(system, a["radius"], a["length"], self.penalty_scale))
         self.tangential_stiffness_N_m = self.tangential_ratio * self.stiffness_N_m
+        self._smooth = 0.0 if not self._groups else (
+            self.smoothing_m if self.smoothing_m is not None else
+            _SMOOTHING_RADII * float(np.mean(self._r)) if self._r.size else 0.0)
         self._skin = self.skin_m if self.skin_m is not None else float(np.mean(self._r)) if self._r.size else 1.0
         pos = m[m > 0]
         self._m_min = float(pos.min()) if pos.size else 0.0
@@ -436,11 +456,7 @@ class BeamContact:
         # initial overclosures: one force evaluation at rest (same pair rules as the steps)
         x0 = a["x0"]
         self._disp_el[:] = 0.0
-        e_unit, _, _, _ = _k._pair_forces(
-            x0, np.zeros_like(x0), self._el, self._r, self._m, self._pairs, self._grp_a, self._grp_b, self._sw_a,
-            self._sw_b, self._n_grp, self._groups, self._drop, self._nbr, self._ut, self._slip, self._off,
-            1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, self._p_fn, self._p_ft, self._p_n, self._p_s, self._p_t, self._p_gap, self._p_fd,
-            self._g_ref, self._disp_el, 1.0, self._work)
+        e_unit = self._unit_evaluation(x0)
         over = self._p_fn > 0  # pairs that act (count, depth)
         under = self._p_gap < 0  # every overclosed pair: stress-free for "keep" and "ramp"
         gap = self._p_gap.copy()
@@ -454,9 +470,38 @@ class BeamContact:
                             "ramp": f"ramped out over {self.overclosure_ramp_s} s"}[self.overclosure])
             if self.overclosure != "report":
                 self._off[under] = gap[under]
+                self._unbias_offsets(x0)
             else:  # stored at t = 0: the integrator books it as initial energy (no spurious energy)
                 self._e_el = self.stiffness_N_m * e_unit
         self._prepared = True
+
+    def _unit_evaluation(self, x0: np.ndarray) -> float:
+        """Pair forces at rest at ``x0`` with unit stiffness; returns the elastic energy per N/m."""
+        return _k._pair_forces(
+            x0, np.zeros_like(x0), self._el, self._r, self._m, self._pairs, self._grp_a, self._grp_b, self._sw_a,
+            self._sw_b, self._n_grp, self._groups, self._drop, self._nbr, self._ut, self._slip, self._off,
+            1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, self._p_fn, self._p_ft, self._p_n, self._p_s, self._p_t, self._p_gap,
+            self._p_fd, self._g_ref, self._disp_el, 1.0, self._work, self._gwork, self._smooth)[0]
+
+    def _unbias_offsets(self, x0: np.ndarray) -> None:
+        """Offsets for stress-free initial contact under the soft group minimum.
+
+        With every overclosed pair at zero gap, a group of n of them has a soft minimum of
+        ``-w log n`` (a force); each pair that still acts has its offset lowered by ``w log 2``
+        (its term of the group sum halves) until none acts: at most ~log2 of the largest group.
+        """
+        if self._smooth <= 0.0:
+            return
+        step = self._smooth * math.log(2.0)
+        for _ in range(64):
+            self._unit_evaluation(x0)
+            act = self._p_fn > 0
+            if not act.any():
+                break
+            self._off[act] -= step
+        self._p_fn[:] = 0.0
+        self._p_fd[:] = 0.0
+        self._p_ft[:] = 0.0
 
     def add_forces(self, t: float, dt: float, x: np.ndarray, v: np.ndarray, f: np.ndarray,
                    m: np.ndarray) -> None:
@@ -491,7 +536,7 @@ class BeamContact:
             self.stiffness_N_m, self.tangential_stiffness_N_m, self.damping_ratio,
             self.friction_static, self.friction, float(dt),
             self._p_fn, self._p_ft, self._p_n, self._p_s, self._p_t, self._p_gap, self._p_fd,
-            self._g_ref, self._disp_el, self._sigma, self._work)  # pairs provably apart since the build: skipped
+            self._g_ref, self._disp_el, self._sigma, self._work, self._gwork, self._smooth)  # pairs provably apart since the build: skipped
         e_d += e_d1  # this step's first half and the previous step's second half
         e_f += e_f1
         self._w_prev = w
@@ -649,7 +694,8 @@ class BeamContact:
         self._p_gap = self._pooled("p_gap", (p,), np.float64, np.nan)
         self._p_fd = self._pooled("p_fd", (p,), np.float64, 0.0)
         self._g_ref = np.zeros(p)  # gaps at the last build [m] (filled by _rebuild / set_state)
-        self._work = self._pooled("work", (2, p), np.float64, None)  # scratch of the pair kernel
+        self._work = self._pooled("work", (5, p), np.float64, None)  # scratch of the pair kernel
+        self._gwork = self._pooled("gwork", (3, max(self._n_grp, 1)), np.float64, None)  # (per group)
         self.n_active = 0
 
     def _pooled(self, name: str, shape: tuple, dtype, fill) -> np.ndarray:

@@ -353,6 +353,11 @@ class ContactConfig:
     pairing : {"groups", "nodes"}
         How segment pairs become contacts (:class:`solver.BeamContact`): ``"groups"`` (default,
         a continuous contact potential for kinked tracked fibres) or ``"nodes"`` (node rules).
+    smoothing_um : float, optional
+        With ``"groups"``: width (μm) of the soft minimum over the segment pairs of one element
+        and one partner fibre, which shares a line contact smoothly among its near-equal pairs
+        (``smoothing_m`` of :class:`solver.BeamContact`). Default (none): 1 % of the mean fibre
+        radius; 0: the hard minimum (the energy balance of dense, dynamic yarns then drifts).
     """
 
     friction: float = 0.3
@@ -360,9 +365,11 @@ class ContactConfig:
     overclosure: str = "keep"
     skin_um: float | None = None
     pairing: str = "groups"
+    smoothing_um: float | None = None
 
     def __post_init__(self) -> None:
         _num("contact", "skin_um", self.skin_um, lo=0, lo_open=True, unit="μm", allow_none=True)
+        _num("contact", "smoothing_um", self.smoothing_um, lo=0, unit="μm", allow_none=True)
         _num("contact", "friction", self.friction, lo=0, hi=2)
         _num("contact", "penalty_scale", self.penalty_scale, lo=0, lo_open=True)
         _choice("contact", "overclosure", self.overclosure, ("keep", "report", "ramp"))

@@ -621,6 +621,7 @@ def _transfer_history(old_pairs, new_pairs, n_el, old_ut, old_slip, old_off, new
             new_off[k] = 0.0
 
 
+_SM_CUT = 12.0  # soft group minimum: pairs with shares below exp(-12) of the deepest pair's drop out
 _LB_TOL = 1e-9  # a gap lower bound must exceed this fraction of r_i + r_j to skip a pair (round-off)
 
 
@@ -677,7 +678,7 @@ def _pair_forces(
     x, v, elements, radius, node_mass, pairs, grp_a, grp_b, sw_a, sw_b, n_grp, use_groups, drop_end, nbr_node,
     ut, slip, off, off_weight, off_weight_prev,
     kn, kt, zeta, mu_s, mu_k, dt,
-    p_fn, p_ft, p_n, p_s, p_t, p_gap, p_fd, g_ref, disp_el, sigma, work,
+    p_fn, p_ft, p_n, p_s, p_t, p_gap, p_fd, g_ref, disp_el, sigma, work, gwork, smooth,
 ):
     """Penalty normal force, contact damping and Coulomb friction for each candidate pair.
 
@@ -697,6 +698,18 @@ def _pair_forces(
     elements of a fine chain at once: one minimum over them would hop between near-equal
     line-contact points). A contact at an element node of one chain is counted by both
     elements there (up to ``1.5 kn``).
+
+    With ``smooth = w > 0`` (and groups) the minimum is soft: ``M_G = g_min - w log sum_k
+    exp(-(g_k - g_min) / w)`` over the group's pairs and the potential ``a_G (kn / 2) min(M_G, 0)^2``,
+    smooth in the gaps. Each pair acts with its share ``a_G sigma_k`` of the group force ``-kn M_G``,
+    ``sigma_k = dM_G/dg_k = exp(-(g_k - g_min) / w) / sum`` (the shares sum to 1). ``M_G`` lies
+    below the smallest gap by at most ``w log n`` for n equal gaps (surfaces touch up to that
+    much early; initial contact kept stress-free is offset for it, see
+    :meth:`solver.contact.BeamContact.prepare`). Pairs ``_SM_CUT w`` above their group minima
+    carry no share (below ``exp(-_SM_CUT)``) and skip the closest points when provably so. The
+    shares move smoothly where a hard minimum hops between the near-equal pairs of a line
+    contact; each hop is a kink that the explicit step crosses with an energy error (see
+    :class:`solver.contact.BeamContact`, ``smoothing_m``).
 
     Parameters
     ----------
@@ -732,7 +745,8 @@ def _pair_forces(
         (``R = r_i + r_j``) is provably apart and skipped: no closest points,
         ``p_gap`` holds that positive lower bound, ``p_s``, ``p_t``, ``p_n`` keep stale
         values (its forces are 0, as they would be). The results are unchanged.
-    work : (2, P) float64 scratch (no allocation per step).
+    work : (5, P) float64 scratch (no allocation per step); gwork : (3, n_grp) float64 scratch.
+    smooth : soft-minimum width [m] (groups only; 0: the hard minimum).
 
     Returns
     -------
@@ -754,6 +768,11 @@ def _pair_forces(
     e_d_prev = 0.0  # previous step's second halves of damping and friction work
     e_f_prev = 0.0
     e_off = 0.0
+    soft = use_groups and smooth > 0.0
+    cut = _SM_CUT * smooth if soft else 0.0  # (soft: pairs this far above a group minimum carry no share)
+    cvec = work[2]
+    ex_a = work[3]
+    ex_b = work[4]
     # --- pass 1: the previous step's second half of work; closest points, gaps, normals
     for k in prange(n_p):  # serial here, threads in _pair_forces_par
         # (no helper calls taking arrays per pair: numba's reference counting of each array
@@ -775,7 +794,7 @@ def _pair_forces(
         # no ramp work, unless the previous gap is negative or unknown (NaN) during a ramp-out
         rr = radius[i] + radius[j]
         lb = sigma * (g_ref[k] + rr) - rr - disp_el[i] - disp_el[j]
-        if lb > _LB_TOL * (radius[i] + radius[j]) and not (
+        if lb > _LB_TOL * (radius[i] + radius[j]) + cut and not (
                 off[k] != 0.0 and off_weight != off_weight_prev and not p_gap[k] >= 0.0):
             p_gap[k] = lb
             geff[k] = lb
@@ -816,7 +835,7 @@ def _pair_forces(
                                    - _neg2(g_prev - off[k] * off_weight_prev))
         else:
             p_fn[k] = 0.0
-        if geff[k] >= 0.0 and p_fn[k] == 0.0:
+        if geff[k] >= cut and p_fn[k] == 0.0:
             continue  # apart, no ramp work: no force whatever its weight (pass 3 resets it), so
             # neither the normal nor the node rules are needed (p_n stays stale)
         if d > 1e-12 * (radius[i] + radius[j]):
@@ -885,21 +904,67 @@ def _pair_forces(
                         x[p, 0], x[p, 1], x[p, 2], x[nb, 0], x[nb, 1], x[nb, 2], qx, qy, qz,
                         x[q0, 0], x[q0, 1], x[q0, 2], x[q1, 0], x[q1, 1], x[q1, 2], d, nb < elements[e, 1 - end])
             w[k] = 0.0 if dropped else 1.0
-    # --- pass 2: the minimising pair of each group (ties: lowest pair index)
-    gmin = np.full(n_grp, np.inf)
-    garg = np.full(n_grp, -1, np.int64)
-    for k in range(n_p if use_groups else 0):
-        for side in range(2):
-            g = grp_a[k] if side == 0 else grp_b[k]
-            if geff[k] < gmin[g]:
-                gmin[g] = geff[k]
-                garg[g] = k
-    for k in range(n_p):
-        if use_groups and garg[grp_a[k]] == k:
-            w[k] += sw_a[k]
-        if use_groups and garg[grp_b[k]] == k:
-            w[k] += sw_b[k]
-        e_off += w[k] * p_fn[k]  # ramp-out work of the group terms this pair carries
+    # --- pass 2: each group's minimum (hard: its minimising pair, ties: lowest pair index), or
+    # the soft one M_G = g_min - w log sum_k exp(-(g_k - g_min) / w) and the shares
+    # dM_G/dg_k = exp(-(g_k - g_min) / w) / sum (w = smooth; they sum to 1)
+    e_grp = 0.0
+    if soft:
+        gmin = gwork[0]  # the group's smallest gap, then M_G
+        gsum = gwork[1]  # sum_k exp(-(g_k - g_min) / w) (>= 1)
+        for g in range(n_grp):
+            gmin[g] = np.inf
+            gsum[g] = 0.0
+        for k in range(n_p):
+            ga = grp_a[k]
+            gb = grp_b[k]
+            if geff[k] < gmin[ga]:
+                gmin[ga] = geff[k]
+            if geff[k] < gmin[gb]:
+                gmin[gb] = geff[k]
+        inv = 1.0 / smooth
+        for k in range(n_p):
+            da = (geff[k] - gmin[grp_a[k]]) * inv
+            db = (geff[k] - gmin[grp_b[k]]) * inv
+            ea = np.exp(-da) if da < _SM_CUT else 0.0
+            eb = np.exp(-db) if db < _SM_CUT else 0.0
+            ex_a[k] = ea
+            ex_b[k] = eb
+            gsum[grp_a[k]] += ea
+            gsum[grp_b[k]] += eb
+        for g in range(n_grp):
+            if gsum[g] > 0.0:
+                gmin[g] -= smooth * np.log(gsum[g])  # now M_G
+        for k in range(n_p):
+            ck = 0.0
+            wk = 0.0
+            for side in range(2):
+                ex = ex_a[k] if side == 0 else ex_b[k]
+                g = grp_a[k] if side == 0 else grp_b[k]
+                mg = gmin[g]
+                if ex > 0.0 and mg < 0.0:
+                    sg = ex / gsum[g] * (sw_a[k] if side == 0 else sw_b[k])  # a_G dM_G/dg_k
+                    ck += sg * mg
+                    wk += sg
+                    e_grp += 0.5 * sg * kn * mg * mg  # (a group's shares sum to a_G)
+            cvec[k] = ck  # the pair's force is -kn ck along its normal
+            w[k] = wk
+            e_off += wk * p_fn[k]  # ramp-out work, by the pair's shares
+    else:
+        gmin = np.full(n_grp, np.inf)
+        garg = np.full(n_grp, -1, np.int64)
+        for k in range(n_p if use_groups else 0):
+            for side in range(2):
+                g = grp_a[k] if side == 0 else grp_b[k]
+                if geff[k] < gmin[g]:
+                    gmin[g] = geff[k]
+                    garg[g] = k
+        for k in range(n_p):
+            if use_groups and garg[grp_a[k]] == k:
+                w[k] += sw_a[k]
+            if use_groups and garg[grp_b[k]] == k:
+                w[k] += sw_b[k]
+            cvec[k] = geff[k]
+            e_off += w[k] * p_fn[k]  # ramp-out work of the group terms this pair carries
     # --- pass 3: forces of the pairs that minimise a group and penetrate
     e_el = 0.0
     e_damp = 0.0
@@ -907,7 +972,7 @@ def _pair_forces(
     for k in prange(n_p):
         qe = 0.0
         qd = 0.0
-        if w[k] == 0.0 or geff[k] >= 0.0:
+        if w[k] == 0.0 or cvec[k] >= 0.0:  # (hard: cvec = geff)
             qf = 0.5 * kt * (ut[k, 0] ** 2 + ut[k, 1] ** 2 + ut[k, 2] ** 2)  # stick spring released
             p_fn[k] = 0.0
             p_fd[k] = 0.0
@@ -939,7 +1004,7 @@ def _pair_forces(
             mi = (1.0 - s) * node_mass[a0] + s * node_mass[a1]
             mj = (1.0 - t) * node_mass[b0] + t * node_mass[b1]
             meff = mi * mj / (mi + mj) if mi + mj > 0.0 else 0.0
-            f_el = -kw * geff[k]
+            f_el = -kn * cvec[k] if soft else -kw * geff[k]
             f_d = -2.0 * zeta * np.sqrt(kw * meff) * vn
             fn = f_el + f_d
             if fn < 0.0:  # no adhesion: damping may not pull
@@ -947,7 +1012,7 @@ def _pair_forces(
                 fn = 0.0
             p_fn[k] = fn
             p_fd[k] = f_d
-            qe = 0.5 * kw * geff[k] * geff[k]
+            qe = 0.0 if soft else 0.5 * kw * geff[k] * geff[k]  # (soft: e_grp)
             qd = -0.5 * f_d * vn * dt
             qf = 0.0
             # --- friction: elastic stick spring with Coulomb cap ---
@@ -989,7 +1054,7 @@ def _pair_forces(
         e_fric += qf
     e_damp += e_d_prev
     e_fric += e_f_prev
-    return e_el, e_damp, e_fric, e_off
+    return e_el + e_grp, e_damp, e_fric, e_off
 
 
 def _renamed_copy(fn, name):

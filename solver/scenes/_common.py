@@ -68,6 +68,8 @@ def contact_providers(scene: Scene, t_end_s: float = 1.0) -> list:
           "pairing": c.pairing}
     if c.skin_um is not None:
         kw["skin_m"] = c.skin_um * 1e-6
+    if c.smoothing_um is not None:
+        kw["smoothing_m"] = c.smoothing_um * 1e-6
     if c.overclosure == "ramp":
         kw["overclosure_ramp_s"] = 0.05 * t_end_s
     return [BeamContact(**kw)]

@@ -56,7 +56,7 @@ def _chain_elements(n_nodes, offset=0):
 # ------------------------------------------------------------------ capstan
 def capstan_case(theta_rad: float, mu: float, *, partner: str = "rigid", elements_per_turn: int = 48,
                  fibre_radius_m: float = 0.2e-6, cylinder_radius_m: float = 1e-3, strain: float = 0.02,
-                 n_transits: float | None = None, pairing: str = "nodes") -> dict:
+                 n_transits: float | None = None, pairing: str = "nodes", smoothing_m: float | None = None) -> dict:
     """Run one capstan case; returns the measured and exact T2/T1 and the relative error.
 
     Parameters
@@ -68,6 +68,7 @@ def capstan_case(theta_rad: float, mu: float, *, partner: str = "rigid", element
     strain : axial strain of the pulled end at slip.
     n_transits : duration of the run in axial wave transits of the fibre (default 100).
     pairing : ``BeamContact`` pairing with ``partner="fibre"`` (``"nodes"`` or ``"groups"``).
+    smoothing_m : ``BeamContact`` soft group minimum width [m] (groups; default its default).
 
     Notes
     -----
@@ -113,7 +114,7 @@ def capstan_case(theta_rad: float, mu: float, *, partner: str = "rigid", element
         from solver import FixedNodes
 
         bcs_extra.append(FixedNodes(np.arange(n, n + 5)))
-        providers.append(BeamContact(friction=mu, damping_ratio=1.0, pairing=pairing))
+        providers.append(BeamContact(friction=mu, damping_ratio=1.0, pairing=pairing, smoothing_m=smoothing_m))
     elif partner == "rigid":
         providers.append(RigidCylinder((0, 0, 0), (0, 0, 1), Rc, friction=mu, nodes=np.arange(n), damping_ratio=1.0))
     else:

@@ -104,3 +104,61 @@ def test_contact_radii_one_per_chain():
         BeamContact(contact_radius="median")
     with pytest.raises(Exception, match="pairing"):
         BeamContact(pairing="rules")
+
+
+# ---------------------------------------------------------------- soft group minimum
+def _line_contact(n=8, L=120e-6, depth=0.05):
+    """Two straight, slightly crossed chains pressed together along their length (a line contact:
+    every element of one sees several near-equal pairs with the other)."""
+    xa = np.linspace(-L / 2, L / 2, n + 1)
+    a = np.c_[xa, np.zeros(n + 1), np.zeros(n + 1)]
+    b = np.c_[xa + 0.31 * L / n, 0.02 * xa, np.full(n + 1, (2.0 - depth) * R)]
+    el = np.vstack([np.c_[np.arange(n), np.arange(1, n + 1)], np.c_[np.arange(n), np.arange(1, n + 1)] + n + 1])
+    return BeamSystem.from_arrays(np.vstack([a, b]), el, R, Material.pet())
+
+
+def _contact_at(system, x, smoothing):
+    c = BeamContact(friction=0.0, pairing="groups", overclosure="report", smoothing_m=smoothing, damping_ratio=0.0)
+    c.prepare(system, np.full(len(x), 1e-9))
+    f = np.zeros_like(x)
+    c.add_forces(0.0, 1e-9, x, np.zeros_like(x), f, np.zeros_like(x))
+    return c, f
+
+
+@pytest.mark.parametrize("smoothing", [0.002 * R, 0.01 * R])
+def test_soft_group_minimum_force_is_the_gradient_of_its_energy(smoothing):
+    # a conservative potential: central differences of the stored energy give the forces
+    s = _line_contact()
+    rng = np.random.default_rng(3)
+    x = s.x0 + rng.normal(scale=0.01 * R, size=s.x0.shape)
+    c, f = _contact_at(s, x, smoothing)
+    assert c.n_active > 8
+    h = 1e-4 * smoothing
+    for node, d in [(2, 2), (4, 2), (5, 1), (12, 2), (13, 0)]:
+        e = []
+        for sgn in (1, -1):
+            xp = x.copy()
+            xp[node, d] += sgn * h
+            e.append(_contact_at(s, xp, smoothing)[0].energies()["contact_elastic_J"])
+        assert -(e[0] - e[1]) / (2 * h) == pytest.approx(f[node, d], rel=1e-4, abs=1e-9 * np.abs(f).max())
+
+
+def test_soft_group_minimum_forces_move_continuously_over_kinks():
+    # slide the upper zigzag chain along the lower one in steps of h / 200: with the hard minimum
+    # the nodal forces jump where a group's minimising pair hops (kinks, near-equal pairs),
+    # with the soft one they change by about as much as between any two positions
+    s, n, h = kinked_pair()
+    jumps = {}
+    for smoothing in (0.0, 0.01 * R):
+        fs = []
+        for dx in np.linspace(0.0, h, 201):
+            x = s.x0.copy()
+            x[n + 1:, 0] += dx
+            x[n + 1:, 2] -= 0.3 * R
+            fs.append(_contact_at(s, x, smoothing)[1])
+        fs = np.array(fs)
+        jumps[smoothing] = np.abs(np.diff(fs, axis=0)).max() / np.abs(fs).max()
+    assert jumps[0.0] > 0.2  # measured 0.40
+    assert jumps[0.01 * R] < 0.03  # measured 0.012 (median step 0.0026)
+    with pytest.raises(Exception, match="smoothing_m"):
+        BeamContact(smoothing_m=-1.0)
