@@ -694,8 +694,8 @@ class BeamContact:
         self._p_gap = self._pooled("p_gap", (p,), np.float64, np.nan)
         self._p_fd = self._pooled("p_fd", (p,), np.float64, 0.0)
         self._g_ref = np.zeros(p)  # gaps at the last build [m] (filled by _rebuild / set_state)
-        self._work = self._pooled("work", (5, p), np.float64, None)  # scratch of the pair kernel
-        self._gwork = self._pooled("gwork", (3, max(self._n_grp, 1)), np.float64, None)  # (per group)
+        self._work = self._pooled("work", (6, p), np.float64, None)  # scratch of the pair kernel
+        self._gwork = self._pooled("gwork", (2, max(self._n_grp, 1)), np.float64, None)  # (per group)
         self.n_active = 0
 
     def _pooled(self, name: str, shape: tuple, dtype, fill) -> np.ndarray:

@@ -745,7 +745,7 @@ def _pair_forces(
         (``R = r_i + r_j``) is provably apart and skipped: no closest points,
         ``p_gap`` holds that positive lower bound, ``p_s``, ``p_t``, ``p_n`` keep stale
         values (its forces are 0, as they would be). The results are unchanged.
-    work : (5, P) float64 scratch (no allocation per step); gwork : (3, n_grp) float64 scratch.
+    work : (6, P) float64 scratch (no allocation per step); gwork : (2, n_grp) float64 scratch.
     smooth : soft-minimum width [m] (groups only; 0: the hard minimum).
 
     Returns
@@ -908,33 +908,53 @@ def _pair_forces(
     # the soft one M_G = g_min - w log sum_k exp(-(g_k - g_min) / w) and the shares
     # dM_G/dg_k = exp(-(g_k - g_min) / w) / sum (w = smooth; they sum to 1)
     e_grp = 0.0
+    # the pairs that can act: a group acts only through pairs below the cut (hard: penetrating);
+    # while an initial overclosure ramps out, all (their ramp work counts by group weight)
+    rel = work[5]  # (indices, as floats: exact)
+    n_rel = 0
+    if use_groups:
+        ramping = off_weight != off_weight_prev
+        for k in range(n_p):
+            if geff[k] < cut or ramping:
+                rel[n_rel] = k
+                n_rel += 1
+    gmin = gwork[0]  # per group: its smallest gap, then (soft) M_G
+    gacc = gwork[1]  # per group: (soft) sum_k exp(-(g_k - g_min) / w) (>= 1); (hard) minimising pair
+    for q in range(n_rel):
+        k = int(rel[q])
+        gmin[grp_a[k]] = np.inf
+        gmin[grp_b[k]] = np.inf
+        gacc[grp_a[k]] = 0.0 if soft else -1.0
+        gacc[grp_b[k]] = 0.0 if soft else -1.0
+    for q in range(n_rel):
+        k = int(rel[q])
+        for side in range(2):
+            g = grp_a[k] if side == 0 else grp_b[k]
+            if geff[k] < gmin[g]:
+                gmin[g] = geff[k]
+                if not soft:
+                    gacc[g] = k  # (ties: the lowest pair index, as the list ascends)
     if soft:
-        gmin = gwork[0]  # the group's smallest gap, then M_G
-        gsum = gwork[1]  # sum_k exp(-(g_k - g_min) / w) (>= 1)
-        for g in range(n_grp):
-            gmin[g] = np.inf
-            gsum[g] = 0.0
-        for k in range(n_p):
-            ga = grp_a[k]
-            gb = grp_b[k]
-            if geff[k] < gmin[ga]:
-                gmin[ga] = geff[k]
-            if geff[k] < gmin[gb]:
-                gmin[gb] = geff[k]
         inv = 1.0 / smooth
-        for k in range(n_p):
+        for q in range(n_rel):
+            k = int(rel[q])
             da = (geff[k] - gmin[grp_a[k]]) * inv
             db = (geff[k] - gmin[grp_b[k]]) * inv
             ea = np.exp(-da) if da < _SM_CUT else 0.0
             eb = np.exp(-db) if db < _SM_CUT else 0.0
             ex_a[k] = ea
             ex_b[k] = eb
-            gsum[grp_a[k]] += ea
-            gsum[grp_b[k]] += eb
-        for g in range(n_grp):
-            if gsum[g] > 0.0:
-                gmin[g] -= smooth * np.log(gsum[g])  # now M_G
-        for k in range(n_p):
+            gacc[grp_a[k]] += ea
+            gacc[grp_b[k]] += eb
+        for q in range(n_rel):  # M_G (each group once: marked by a negative sum)
+            k = int(rel[q])
+            for side in range(2):
+                g = grp_a[k] if side == 0 else grp_b[k]
+                if gacc[g] > 0.0:
+                    gmin[g] -= smooth * np.log(gacc[g])
+                    gacc[g] = -gacc[g]
+        for q in range(n_rel):
+            k = int(rel[q])
             ck = 0.0
             wk = 0.0
             for side in range(2):
@@ -942,7 +962,7 @@ def _pair_forces(
                 g = grp_a[k] if side == 0 else grp_b[k]
                 mg = gmin[g]
                 if ex > 0.0 and mg < 0.0:
-                    sg = ex / gsum[g] * (sw_a[k] if side == 0 else sw_b[k])  # a_G dM_G/dg_k
+                    sg = ex / (-gacc[g]) * (sw_a[k] if side == 0 else sw_b[k])  # a_G dM_G/dg_k
                     ck += sg * mg
                     wk += sg
                     e_grp += 0.5 * sg * kn * mg * mg  # (a group's shares sum to a_G)
@@ -950,19 +970,13 @@ def _pair_forces(
             w[k] = wk
             e_off += wk * p_fn[k]  # ramp-out work, by the pair's shares
     else:
-        gmin = np.full(n_grp, np.inf)
-        garg = np.full(n_grp, -1, np.int64)
-        for k in range(n_p if use_groups else 0):
-            for side in range(2):
-                g = grp_a[k] if side == 0 else grp_b[k]
-                if geff[k] < gmin[g]:
-                    gmin[g] = geff[k]
-                    garg[g] = k
-        for k in range(n_p):
-            if use_groups and garg[grp_a[k]] == k:
+        for q in range(n_rel):
+            k = int(rel[q])
+            if gacc[grp_a[k]] == k:
                 w[k] += sw_a[k]
-            if use_groups and garg[grp_b[k]] == k:
+            if gacc[grp_b[k]] == k:
                 w[k] += sw_b[k]
+        for k in range(n_p):
             cvec[k] = geff[k]
             e_off += w[k] * p_fn[k]  # ramp-out work of the group terms this pair carries
     # --- pass 3: forces of the pairs that minimise a group and penetrate
