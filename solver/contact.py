@@ -74,6 +74,9 @@ __all__ = ["BeamContact", "contact_radii", "group_side_weights"]
 logger = logging.getLogger(__name__)
 
 _OVERCLOSURE_MODES = ("report", "keep", "ramp")
+#: element count from which ``parallel=True`` also runs the pair-list rebuild over threads
+#: (below it the threads' start-up outweighs the search; same list either way)
+PARALLEL_REBUILD_MIN_ELEMENTS = 2_000
 
 
 def _input_error(msg: str) -> Exception:
@@ -391,6 +394,7 @@ class BeamContact:
         a = system_arrays(system)
         self._el = a["elements"]
         self._par = bool(self.parallel)  # None: serial (see the class docstring)
+        self._par_rebuild = self._par and self._el.shape[0] >= PARALLEL_REBUILD_MIN_ELEMENTS
         self._r = contact_radii(a["radius"], a["chain"], self.contact_radius)
         self._fibre = a["fibre"]
         self._s_lo = a["s_lo"]
@@ -667,8 +671,16 @@ class BeamContact:
         return a
 
     def _rebuild(self, x: np.ndarray) -> None:
-        new, g_ref = _k._build_pairs_gaps(x, self._el, self._r, self._skin, self._fibre, self._s_lo,
-                                          self._s_hi, self.exclusion_radii)
+        if self._par_rebuild:  # the same list as the serial search
+            import numba
+
+            nt = numba.get_num_threads()
+            with numba.parallel_chunksize(1):  # chunks to whichever thread is free (a shared machine)
+                new, g_ref = _k._build_pairs_gaps(x, self._el, self._r, self._skin, self._fibre, self._s_lo,
+                                                  self._s_hi, self.exclusion_radii, 2, 8 * nt, True, 12, nt)
+        else:
+            new, g_ref = _k._build_pairs_gaps(x, self._el, self._r, self._skin, self._fibre, self._s_lo,
+                                              self._s_hi, self.exclusion_radii)
         old, ut, slip, off = self._pairs, self._ut, self._slip, self._off
         self._pairs = new
         self._alloc(new.shape[0])

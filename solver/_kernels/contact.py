@@ -5,12 +5,8 @@ preallocated arrays; :mod:`solver.contact` owns validation and state.
 
 Cost
 ----
-* ``_build_pairs_gaps`` — spatial hashing of inflated segment bounding boxes into a
-  grid (cells half the largest inflated box extent per axis), a counting sort by cell, a
-  5 x 5 x 5-cell search and a counting sort of the pairs: O(E + P + cells), never
-  all-pairs, no comparison sort; returns the gaps too (the skip bounds). Run only when
-  the relative skin test fails (Verlet list; :func:`_affine_skin_test`). The search loop
-  writes into fixed arrays (growing an array inside it made the kernel ~2x slower).
+* ``_build_pairs_gaps`` — the broad phase (Verlet list with the gaps, the skip bounds), in
+  :mod:`solver._kernels.contact_broad`: spatial hashing, O(E + P + cells), serial or over threads.
 * ``_pair_groups`` — O(P) counting sort of pair ends by element.
 * ``_pair_forces`` — O(P) in candidate pairs, serial (``_pair_forces_par``: the same body
   over numba threads, same results; slower than serial on the shared, oversubscribed
@@ -41,6 +37,8 @@ from numba import njit, prange  # noqa: F401  (prange: serial range in non-paral
 from ct2fibre._shared._segment_kernels import PARALLEL_SIN2 as _PARALLEL_SIN2
 from ct2fibre._shared._segment_kernels import segment_closest_params as _closest_params
 from ct2fibre._shared._segment_kernels import segment_pair_distance as _segment_pair_distance
+
+from .contact_broad import _build_pairs, _build_pairs_gaps  # noqa: F401  (the broad phase, re-exported)
 
 
 @njit(cache=True)
@@ -369,202 +367,6 @@ def _pair_gaps(x, elements, radius, pairs, out_gap):
         if a * e - b * b <= _PARALLEL_SIN2 * a * e:
             g -= np.sqrt(_PARALLEL_SIN2) * (np.sqrt(a) + np.sqrt(e))
         out_gap[k] = g
-
-
-@njit(cache=True)
-def _scan_cells(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor, reach, dims, keys,
-                start, order, slo, shi, pa, pb, pg):
-    """The pair search of :func:`_build_pairs_gaps` over the sorted cells: pairs (pa, pb), gaps pg.
-
-    Returns the number of pairs, or -1 if they do not fit in the output arrays.
-    """
-    n_el = elements.shape[0]
-    cap = pa.shape[0]
-    n_p = 0
-    par_tol = np.sqrt(_PARALLEL_SIN2)
-    for ii in range(n_el):
-        i = order[ii]
-        k0 = keys[i]
-        c0 = k0 % dims[0]
-        c1 = (k0 // dims[0]) % dims[1]
-        c2 = k0 // (dims[0] * dims[1])
-        for dz in range(-reach, reach + 1):
-            for dy in range(-reach, reach + 1):
-                kb = (c1 + dy) * dims[0] + (c2 + dz) * dims[0] * dims[1] + c0
-                # the cells c0 - reach .. c0 + reach of this row are contiguous in the table
-                q = max(start[kb - reach], ii + 1)  # each unordered pair once: partner later in order
-                q_end = start[kb + reach + 1]
-                while q < q_end:
-                    if (slo[ii, 0] > shi[q, 0] or slo[q, 0] > shi[ii, 0] or slo[ii, 1] > shi[q, 1]
-                            or slo[q, 1] > shi[ii, 1] or slo[ii, 2] > shi[q, 2] or slo[q, 2] > shi[ii, 2]):
-                        q += 1
-                        continue
-                    j = order[q]
-                    q += 1
-                    a = min(i, j)
-                    b = max(i, j)
-                    # (inline, no helpers taking arrays per candidate: see _pair_forces)
-                    a0 = elements[a, 0]
-                    a1 = elements[a, 1]
-                    b0 = elements[b, 0]
-                    b1 = elements[b, 1]
-                    if a0 == b0 or a0 == b1 or a1 == b0 or a1 == b1:
-                        continue  # sharing a node (as _excluded)
-                    if elem_fibre[a] == elem_fibre[b] and (
-                            max(elem_s_lo[a], elem_s_lo[b]) - min(elem_s_hi[a], elem_s_hi[b])
-                            < exclusion_factor * (radius[a] + radius[b])):
-                        continue  # close along one fibre (as _excluded)
-                    sa, tb = _closest_params(x[a0, 0], x[a0, 1], x[a0, 2], x[a1, 0], x[a1, 1], x[a1, 2],
-                                             x[b0, 0], x[b0, 1], x[b0, 2], x[b1, 0], x[b1, 1], x[b1, 2])
-                    ex = (x[a0, 0] + sa * (x[a1, 0] - x[a0, 0])) - (x[b0, 0] + tb * (x[b1, 0] - x[b0, 0]))
-                    ey = (x[a0, 1] + sa * (x[a1, 1] - x[a0, 1])) - (x[b0, 1] + tb * (x[b1, 1] - x[b0, 1]))
-                    ez = (x[a0, 2] + sa * (x[a1, 2] - x[a0, 2])) - (x[b0, 2] + tb * (x[b1, 2] - x[b0, 2]))
-                    g = np.sqrt(ex * ex + ey * ey + ez * ez) - radius[a] - radius[b]
-                    if g > skin:
-                        continue  # surfaces farther apart than the skin (as _surface_distance)
-                    # nearly parallel: a lower bound (as _pair_gaps)
-                    aa = 0.0
-                    ee = 0.0
-                    bb = 0.0
-                    for d in range(3):
-                        u = x[a1, d] - x[a0, d]
-                        w = x[b1, d] - x[b0, d]
-                        aa += u * u
-                        ee += w * w
-                        bb += u * w
-                    if aa * ee - bb * bb <= _PARALLEL_SIN2 * aa * ee:
-                        g -= par_tol * (np.sqrt(aa) + np.sqrt(ee))
-                    if n_p == cap:
-                        return -1  # full (no array reassignment in this loop: it slowed it ~2x)
-                    pa[n_p] = a
-                    pb[n_p] = b
-                    pg[n_p] = g
-                    n_p += 1
-    return n_p
-
-
-@njit(cache=True)
-def _build_pairs_gaps(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor, reach=2):
-    """Candidate segment pairs whose surfaces are at most ``skin`` apart (Verlet list), with gaps.
-
-    Spatial hashing: boxes inflated by ``radius + skin / 2`` are binned by their centres into a
-    grid of cells half the largest box extent along each axis (boxes that overlap have centres at
-    most that extent apart: at most 2 cells), counting-sorted by cell (a dense table of cell
-    starts, no comparison sort; the cells are enlarged if the table would exceed ~8 entries per
-    element); each element looks at the 5 x 5 x 5 cells around its own, keeps pairs whose boxes
-    overlap, that are not excluded and whose exact surface distance is at most ``skin``. Half
-    cells test ~40 % fewer boxes than cells of the full extent with 27 neighbours. The pairs are
-    put in order by a counting sort on the first element and an insertion sort of each element's
-    few partners. No contact can be missed while the skin test of :func:`_affine_skin_test`
-    holds. Cost O(E + P + cells).
-
-    Returns
-    -------
-    pairs : (P, 2) int64, rows (i, j) with i < j, sorted lexicographically.
-    gaps : (P,) float64 lower bounds of the surface gaps now [m], as :func:`_pair_gaps`.
-    """
-    n_el = elements.shape[0]
-    if n_el == 0:
-        return np.empty((0, 2), np.int64), np.empty(0)
-    lo = np.empty((n_el, 3))
-    hi = np.empty((n_el, 3))
-    h = np.zeros(3)  # the largest box extent per axis (fibres: long cells along them)
-    for e in range(n_el):
-        a0 = elements[e, 0]
-        a1 = elements[e, 1]
-        inf = radius[e] + 0.5 * skin
-        for d in range(3):
-            l = min(x[a0, d], x[a1, d]) - inf
-            u = max(x[a0, d], x[a1, d]) + inf
-            lo[e, d] = l
-            hi[e, d] = u
-            if u - l > h[d]:
-                h[d] = u - l
-    gmin = np.full(3, np.inf)
-    gmax = np.full(3, -np.inf)
-    for e in range(n_el):
-        for d in range(3):
-            c = 0.5 * (lo[e, d] + hi[e, d])
-            gmin[d] = min(gmin[d], c)
-            gmax[d] = max(gmax[d], c)
-    cs = np.empty(3)
-    for d in range(3):
-        cs[d] = h[d] / reach * (1.0 + 1e-9)  # (round-off: centres h apart stay within reach cells)
-    dims = np.empty(3, np.int64)
-    while True:
-        n_cells = 1
-        for d in range(3):
-            dims[d] = np.int64((gmax[d] - gmin[d]) / cs[d]) + 2 * reach + 1
-            n_cells *= dims[d]
-        if n_cells <= 8 * n_el + 4096:
-            break
-        for d in range(3):  # a sparse, spread-out model: larger cells (still correct)
-            cs[d] *= 1.5
-    keys = np.empty(n_el, np.int64)
-    start = np.zeros(n_cells + 1, np.int64)
-    for e in range(n_el):
-        c0 = np.int64((0.5 * (lo[e, 0] + hi[e, 0]) - gmin[0]) / cs[0]) + reach
-        c1 = np.int64((0.5 * (lo[e, 1] + hi[e, 1]) - gmin[1]) / cs[1]) + reach
-        c2 = np.int64((0.5 * (lo[e, 2] + hi[e, 2]) - gmin[2]) / cs[2]) + reach
-        k = c0 + dims[0] * (c1 + dims[1] * c2)
-        keys[e] = k
-        start[k + 1] += 1
-    for k in range(n_cells):
-        start[k + 1] += start[k]
-    fill = start[:-1].copy()
-    order = np.empty(n_el, np.int64)
-    for e in range(n_el):  # counting sort by cell; element order within a cell
-        order[fill[keys[e]]] = e
-        fill[keys[e]] += 1
-    slo = np.empty((n_el, 3))  # boxes in sorted order: contiguous reads in the inner loop
-    shi = np.empty((n_el, 3))
-    for ii in range(n_el):
-        for d in range(3):
-            slo[ii, d] = lo[order[ii], d]
-            shi[ii, d] = hi[order[ii], d]
-    cap = 12 * n_el + 16  # (touching bundles: P ~ 8 E)
-    while True:  # (a too small output restarts the scan with twice the room: rare)
-        pa = np.empty(cap, np.int64)
-        pb = np.empty(cap, np.int64)
-        pg = np.empty(cap)
-        n_p = _scan_cells(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor,
-                          reach, dims, keys, start, order, slo, shi, pa, pb, pg)
-        if n_p >= 0:
-            break
-        cap *= 2
-    # lexicographic order: counting sort on the first element, insertion sort of its partners
-    first = np.zeros(n_el + 1, np.int64)
-    for k in range(n_p):
-        first[pa[k] + 1] += 1
-    for e in range(n_el):
-        first[e + 1] += first[e]
-    pos = first[:-1].copy()
-    res = np.empty((n_p, 2), np.int64)
-    gaps = np.empty(n_p)
-    for k in range(n_p):
-        p = pos[pa[k]]
-        pos[pa[k]] += 1
-        res[p, 0] = pa[k]
-        res[p, 1] = pb[k]
-        gaps[p] = pg[k]
-    for e in range(n_el):
-        for p in range(first[e] + 1, first[e + 1]):
-            bj = res[p, 1]
-            gj = gaps[p]
-            q = p - 1
-            while q >= first[e] and res[q, 1] > bj:
-                res[q + 1, 1] = res[q, 1]
-                gaps[q + 1] = gaps[q]
-                q -= 1
-            res[q + 1, 1] = bj
-            gaps[q + 1] = gj
-    return res, gaps
-
-
-@njit(cache=True)
-def _build_pairs(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor):
-    """The pairs of :func:`_build_pairs_gaps` alone: (P, 2) int64, sorted lexicographically."""
-    return _build_pairs_gaps(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor)[0]
 
 
 @njit(cache=True)

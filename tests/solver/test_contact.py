@@ -502,3 +502,49 @@ def test_pair_groups_number_by_element_and_partner_chain():
     g = np.zeros(len(pairs))
     K._pair_gaps(x, a["elements"], a["radius"], pairs, g)
     assert np.array_equal(pairs2, pairs) and np.array_equal(gaps, g)
+
+
+# ---------------------------------------------------------------- broad phase over threads
+def _broad_args(x, el, skin):
+    a = system_arrays(make_system(x, el))
+    return (x, a["elements"], a["radius"], skin, a["fibre"], a["s_lo"], a["s_hi"], 2.0)
+
+
+def _same_list(got, ref):
+    assert np.array_equal(got[0], ref[0])  # same pairs, same order
+    assert np.array_equal(got[1].view(np.int64), ref[1].view(np.int64))  # bit-identical gaps
+
+
+@pytest.mark.parametrize("n_chunks", [1, 3, 16])
+def test_chunked_and_threaded_broad_phase_give_the_serial_list(n_chunks):
+    x, el = random_bundle(30, 20, seed=7)
+    args = _broad_args(x, el, 4e-6)
+    ref = K._build_pairs_gaps(*args)
+    assert len(ref[0]) > 300
+    assert np.array_equal(ref[0], K._brute_force_pairs(*args))
+    for par in (False, True):
+        _same_list(K._build_pairs_gaps(*args, 2, n_chunks, par, 12, 2), ref)
+
+
+def test_broad_phase_overflow_restart_gives_the_same_list():
+    # room for 1 pair per element: most chunks overflow and are searched again (twice, three times)
+    x, el = random_bundle(30, 20, seed=8)
+    args = _broad_args(x, el, 4e-6)
+    ref = K._build_pairs_gaps(*args)
+    for par in (False, True):
+        for n_chunks in (1, 5, 40):
+            _same_list(K._build_pairs_gaps(*args, 2, n_chunks, par, 0, 2), ref)
+
+
+def test_parallel_rebuild_gives_the_serial_pair_list():
+    x, el = random_bundle(120, 20, seed=9)  # 2,400 elements: the threaded rebuild
+    lists = []
+    for par in (False, True):
+        c = BeamContact(friction=0.3, parallel=par)
+        c.prepare(make_system(x, el), np.full(len(x), 1e-10))
+        assert c._par_rebuild == par
+        y = x + np.random.default_rng(1).normal(scale=1e-6, size=x.shape)
+        c._rebuild(y)
+        lists.append((c.pairs, c._g_ref.copy()))
+    assert len(lists[0][0]) > 1000
+    _same_list(lists[1], lists[0])

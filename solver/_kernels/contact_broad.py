@@ -1,0 +1,450 @@
+"""Numba kernels of the contact broad phase: the Verlet list of segment pairs, serial or over threads.
+
+Cost
+----
+``_build_pairs_gaps`` — spatial hashing of inflated segment bounding boxes into a grid (cells
+half the largest inflated box extent along each axis), a counting sort by cell, a 5 x 5 x 5-cell
+search for partners later in cell order and a counting sort of the pairs on their first element
+(an insertion sort of each element's few partners): O(E + P + cells), never all-pairs, no
+comparison sort. Run only when the relative skin test fails (Verlet list;
+``solver._kernels.contact._affine_skin_test``). The search takes ~85 % of it (3 mm ring-spun yarn,
+57,537 elements, 460,384 pairs: boxes 1.5, cell sort 3.5, search 95, pair sort 13 ms).
+
+What the search reads per candidate is copied once into arrays in cell order (box, end points,
+radius, arc range, nodes, fibre), contiguous with its cell neighbours'. Boxes that overlap are
+tested against the Euclidean distance of the two segment boxes before the closest points (a
+lower bound of the segment distance: 17 -> 12 closest-point evaluations per element on the
+ring-spun yarn, 8 of them pairs). Searching in element order instead (partners of higher index:
+the list would come out sorted) was slower (129 against 89 ms): twice the candidates, and the
+index test is a coin toss for the branch predictor. The search writes into fixed arrays (growing
+an array inside it made it ~2x slower).
+
+Threads (``parallel=True``): the elements in cell order are cut into chunks searched over numba
+threads, each into its own slice of the output (a chunk that overflows is searched again with
+twice the room), and the pairs are sorted by ranges of first elements, one per thread; the list
+is the same as the serial one, element for element and bit for bit. Measured times:
+``benchmarks/bench_contact.py --tables R``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from ct2fibre._shared._segment_kernels import PARALLEL_SIN2 as _PARALLEL_SIN2
+from ct2fibre._shared._segment_kernels import segment_closest_params as _closest_params
+
+#: relative margin of the box-distance filter (round-off of the boxes and of the closest points)
+_BOX_TOL = 1e-9
+
+
+@njit(cache=True)
+def _element_boxes(x, elements, radius, skin, lo, hi):
+    """Segment boxes inflated by ``radius + skin / 2`` into ``lo``, ``hi`` (E, 3) [m].
+
+    Returns the largest inflated extent per axis (3,) [m] and the largest coordinate
+    magnitude [m] (the scale of the round-off).
+    """
+    h = np.zeros(3)
+    big = 0.0
+    for e in range(elements.shape[0]):
+        a0 = elements[e, 0]
+        a1 = elements[e, 1]
+        inf = radius[e] + 0.5 * skin
+        for d in range(3):
+            l = min(x[a0, d], x[a1, d]) - inf
+            u = max(x[a0, d], x[a1, d]) + inf
+            lo[e, d] = l
+            hi[e, d] = u
+            h[d] = max(h[d], u - l)
+            big = max(big, abs(l), abs(u))
+    return h, big
+
+
+@njit(cache=True)
+def _cell_grid(lo, hi, h, reach):
+    """Grid of the box centres: origin ``gmin`` (3,), cell size ``cs`` (3,) [m], ``dims`` (3,) int64.
+
+    Cells are ``h / reach`` (boxes that overlap have centres at most ``h`` apart: at most
+    ``reach`` cells), ``reach`` cells of margin on each side; enlarged while the dense table of
+    cell starts would exceed ~8 entries per element (a sparse, spread-out model; still exact).
+    """
+    n_el = lo.shape[0]
+    gmin = np.full(3, np.inf)
+    gmax = np.full(3, -np.inf)
+    for e in range(n_el):
+        for d in range(3):
+            c = 0.5 * (lo[e, d] + hi[e, d])
+            gmin[d] = min(gmin[d], c)
+            gmax[d] = max(gmax[d], c)
+    cs = np.empty(3)
+    for d in range(3):
+        cs[d] = h[d] / reach * (1.0 + 1e-9)  # (round-off: centres h apart stay within reach cells)
+    dims = np.empty(3, np.int64)
+    while True:
+        n_cells = 1
+        for d in range(3):
+            dims[d] = np.int64((gmax[d] - gmin[d]) / cs[d]) + 2 * reach + 1
+            n_cells *= dims[d]
+        if n_cells <= 8 * n_el + 4096:
+            break
+        for d in range(3):
+            cs[d] *= 1.5
+    return gmin, cs, dims
+
+
+@njit(cache=True)
+def _sort_into_cells(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo, hi, gmin, cs, dims, reach):
+    """Counting sort of the elements by cell, and the search's data in that order.
+
+    Returns
+    -------
+    keys : (E,) cell of each element; start : (cells + 1,) first sorted position of each cell;
+    sbox : (E, 6) boxes (lo, hi) in sorted order;
+    sseg : (E, 9) end points (x0, y0, z0, x1, y1, z1), radius, arc range (s_lo, s_hi) in sorted order;
+    sint : (E, 4) int64 nodes (2), fibre and element index in sorted order.
+    """
+    n_el = elements.shape[0]
+    n_cells = dims[0] * dims[1] * dims[2]
+    keys = np.empty(n_el, np.int64)
+    start = np.zeros(n_cells + 1, np.int64)
+    for e in range(n_el):
+        c0 = np.int64((0.5 * (lo[e, 0] + hi[e, 0]) - gmin[0]) / cs[0]) + reach
+        c1 = np.int64((0.5 * (lo[e, 1] + hi[e, 1]) - gmin[1]) / cs[1]) + reach
+        c2 = np.int64((0.5 * (lo[e, 2] + hi[e, 2]) - gmin[2]) / cs[2]) + reach
+        k = c0 + dims[0] * (c1 + dims[1] * c2)
+        keys[e] = k
+        start[k + 1] += 1
+    for k in range(n_cells):
+        start[k + 1] += start[k]
+    fill = start[:-1].copy()
+    sbox = np.empty((n_el, 6))
+    sseg = np.empty((n_el, 9))
+    sint = np.empty((n_el, 4), np.int64)
+    for e in range(n_el):  # element order within a cell
+        q = fill[keys[e]]
+        fill[keys[e]] += 1
+        a0 = elements[e, 0]
+        a1 = elements[e, 1]
+        for d in range(3):
+            sbox[q, d] = lo[e, d]
+            sbox[q, 3 + d] = hi[e, d]
+            sseg[q, d] = x[a0, d]
+            sseg[q, 3 + d] = x[a1, d]
+        sseg[q, 6] = radius[e]
+        sseg[q, 7] = elem_s_lo[e]
+        sseg[q, 8] = elem_s_hi[e]
+        sint[q, 0] = a0
+        sint[q, 1] = a1
+        sint[q, 2] = elem_fibre[e]
+        sint[q, 3] = e
+    return keys, start, sbox, sseg, sint
+
+
+@njit(cache=True)
+def _scan_range(q_lo, q_hi, skin, exclusion_factor, box_tol, reach, dims, keys, start, sbox, sseg, sint,
+                pa, pb, pg, base, cap):
+    """Pairs of the elements at sorted positions ``q_lo <= ii < q_hi`` with partners later in that order.
+
+    Each unordered pair whose surfaces are at most ``skin`` apart is found once, from the one
+    earlier in cell order, and written as (lower, higher element) with its gap lower bound (as
+    ``solver._kernels.contact._pair_gaps``) into ``pa``, ``pb``, ``pg`` from ``base`` on, at most
+    ``cap``. Returns the number written, or -1 if they do not fit.
+    """
+    n = 0
+    par_tol = np.sqrt(_PARALLEL_SIN2)
+    d0 = dims[0]
+    d01 = dims[0] * dims[1]
+    for ii in range(q_lo, q_hi):
+        ei = sint[ii, 3]
+        k0 = keys[ei]
+        c0 = k0 % d0
+        c1 = (k0 // d0) % dims[1]
+        c2 = k0 // d01
+        alx = sbox[ii, 0]
+        aly = sbox[ii, 1]
+        alz = sbox[ii, 2]
+        ahx = sbox[ii, 3]
+        ahy = sbox[ii, 4]
+        ahz = sbox[ii, 5]
+        ri = sseg[ii, 6]
+        sli = sseg[ii, 7]
+        shi = sseg[ii, 8]
+        i0 = sint[ii, 0]
+        i1 = sint[ii, 1]
+        fi = sint[ii, 2]
+        for dz in range(-reach, reach + 1):
+            for dy in range(-reach, reach + 1):
+                kb = (c1 + dy) * d0 + (c2 + dz) * d01 + c0
+                # the cells c0 - reach .. c0 + reach of this row are contiguous in the table
+                for q in range(max(start[kb - reach], ii + 1), start[kb + reach + 1]):
+                    gx = max(alx - sbox[q, 3], sbox[q, 0] - ahx)
+                    gy = max(aly - sbox[q, 4], sbox[q, 1] - ahy)
+                    gz = max(alz - sbox[q, 5], sbox[q, 2] - ahz)
+                    if gx > 0.0 or gy > 0.0 or gz > 0.0:
+                        continue  # inflated boxes apart
+                    rq = sseg[q, 6]
+                    # Euclidean distance of the segments' own boxes (a lower bound of their distance;
+                    # per axis the inflated boxes' gap plus both inflations r + skin / 2)
+                    lim = ri + rq + skin
+                    ux = max(gx + lim, 0.0)
+                    uy = max(gy + lim, 0.0)
+                    uz = max(gz + lim, 0.0)
+                    lim2 = lim * (1.0 + _BOX_TOL) + box_tol
+                    if ux * ux + uy * uy + uz * uz > lim2 * lim2:
+                        continue  # farther apart than the skin
+                    q0 = sint[q, 0]
+                    q1 = sint[q, 1]
+                    if i0 == q0 or i0 == q1 or i1 == q0 or i1 == q1:
+                        continue  # sharing a node (as contact._excluded)
+                    if fi == sint[q, 2] and (max(sli, sseg[q, 7]) - min(shi, sseg[q, 8])
+                                             < exclusion_factor * (ri + rq)):
+                        continue  # close along one fibre (as contact._excluded)
+                    # the arithmetic in the order (lower element a, higher b): the same bits either way
+                    eq = sint[q, 3]
+                    ia = ii if ei < eq else q
+                    ib = q if ei < eq else ii
+                    p0x = sseg[ia, 0]
+                    p0y = sseg[ia, 1]
+                    p0z = sseg[ia, 2]
+                    p1x = sseg[ia, 3]
+                    p1y = sseg[ia, 4]
+                    p1z = sseg[ia, 5]
+                    q0x = sseg[ib, 0]
+                    q0y = sseg[ib, 1]
+                    q0z = sseg[ib, 2]
+                    q1x = sseg[ib, 3]
+                    q1y = sseg[ib, 4]
+                    q1z = sseg[ib, 5]
+                    sa, tb = _closest_params(p0x, p0y, p0z, p1x, p1y, p1z, q0x, q0y, q0z, q1x, q1y, q1z)
+                    ex = (p0x + sa * (p1x - p0x)) - (q0x + tb * (q1x - q0x))
+                    ey = (p0y + sa * (p1y - p0y)) - (q0y + tb * (q1y - q0y))
+                    ez = (p0z + sa * (p1z - p0z)) - (q0z + tb * (q1z - q0z))
+                    g = np.sqrt(ex * ex + ey * ey + ez * ez) - sseg[ia, 6] - sseg[ib, 6]
+                    if g > skin:
+                        continue  # surfaces farther apart than the skin (as contact._surface_distance)
+                    # nearly parallel: a lower bound (as contact._pair_gaps)
+                    ux = p1x - p0x
+                    uy = p1y - p0y
+                    uz = p1z - p0z
+                    wx = q1x - q0x
+                    wy = q1y - q0y
+                    wz = q1z - q0z
+                    aa = ux * ux + uy * uy + uz * uz
+                    ee = wx * wx + wy * wy + wz * wz
+                    bb = ux * wx + uy * wy + uz * wz
+                    if aa * ee - bb * bb <= _PARALLEL_SIN2 * aa * ee:
+                        g -= par_tol * (np.sqrt(aa) + np.sqrt(ee))
+                    if n == cap:
+                        return -1  # full (no array reassignment in this loop: it slowed it ~2x)
+                    pa[base + n] = min(ei, eq)
+                    pb[base + n] = max(ei, eq)
+                    pg[base + n] = g
+                    n += 1
+    return n
+
+
+@njit(cache=True)
+def _scan_chunks(bounds, todo, skin, exclusion_factor, box_tol, reach, dims, keys, start, sbox, sseg, sint,
+                 pa, pb, pg, chunk_base, chunk_cap, chunk_n):
+    """:func:`_scan_range` of each chunk ``c`` with ``todo[c]`` (sorted positions ``bounds[c]`` to
+    ``bounds[c + 1]``, output slice ``chunk_base[c]``, ``chunk_cap[c]``) into ``chunk_n[c]`` (serial)."""
+    for c in range(bounds.shape[0] - 1):
+        if todo[c]:
+            chunk_n[c] = _scan_range(bounds[c], bounds[c + 1], skin, exclusion_factor, box_tol, reach, dims, keys,
+                                     start, sbox, sseg, sint, pa, pb, pg, chunk_base[c], chunk_cap[c])
+
+
+@njit(cache=True, parallel=True)
+def _scan_chunks_par(bounds, todo, skin, exclusion_factor, box_tol, reach, dims, keys, start, sbox, sseg, sint,
+                     pa, pb, pg, chunk_base, chunk_cap, chunk_n):
+    """:func:`_scan_chunks` over numba threads."""
+    for c in prange(bounds.shape[0] - 1):
+        if todo[c]:
+            chunk_n[c] = _scan_range(bounds[c], bounds[c + 1], skin, exclusion_factor, box_tol, reach, dims, keys,
+                                     start, sbox, sseg, sint, pa, pb, pg, chunk_base[c], chunk_cap[c])
+
+
+@njit(cache=True)
+def _count_part(a_lo, a_hi, chunk_base, chunk_n, pa, count):
+    """Pairs per first element ``a_lo <= a < a_hi`` into ``count[a]``; returns their total."""
+    tot = 0
+    for a in range(a_lo, a_hi):
+        count[a] = 0
+    for c in range(chunk_n.shape[0]):
+        for k in range(chunk_base[c], chunk_base[c] + chunk_n[c]):
+            a = pa[k]
+            if a >= a_lo and a < a_hi:
+                count[a] += 1
+                tot += 1
+    return tot
+
+
+@njit(cache=True)
+def _place_part(a_lo, a_hi, p0, chunk_base, chunk_n, pa, pb, pg, count, res, gaps):
+    """The pairs with first element ``a_lo <= a < a_hi`` into ``res``, ``gaps`` from ``p0`` on, in
+    lexicographic order: counting sort on the first element (list order kept), insertion sort of
+    each element's few partners."""
+    p = p0
+    for a in range(a_lo, a_hi):  # count -> first position of each element's pairs
+        m = count[a]
+        count[a] = p
+        p += m
+    for c in range(chunk_n.shape[0]):
+        for k in range(chunk_base[c], chunk_base[c] + chunk_n[c]):
+            a = pa[k]
+            if a >= a_lo and a < a_hi:
+                r = count[a]
+                count[a] += 1
+                res[r, 0] = a
+                res[r, 1] = pb[k]
+                gaps[r] = pg[k]
+    p = p0
+    for a in range(a_lo, a_hi):  # count[a] is now the end of a's pairs
+        for r in range(p + 1, count[a]):
+            bj = res[r, 1]
+            gj = gaps[r]
+            s = r - 1
+            while s >= p and res[s, 1] > bj:
+                res[s + 1, 1] = res[s, 1]
+                gaps[s + 1] = gaps[s]
+                s -= 1
+            res[s + 1, 1] = bj
+            gaps[s + 1] = gj
+        p = count[a]
+
+
+@njit(cache=True)
+def _sort_pairs(parts, chunk_base, chunk_n, pa, pb, pg, n_el):
+    """The chunks' pairs in lexicographic order, serial: ``(res (P, 2), gaps (P,))``."""
+    count = np.empty(n_el, np.int64)
+    tot = np.zeros(parts.shape[0], np.int64)
+    for t in range(parts.shape[0] - 1):
+        tot[t + 1] = tot[t] + _count_part(parts[t], parts[t + 1], chunk_base, chunk_n, pa, count)
+    res = np.empty((tot[-1], 2), np.int64)
+    gaps = np.empty(tot[-1])
+    for t in range(parts.shape[0] - 1):
+        _place_part(parts[t], parts[t + 1], tot[t], chunk_base, chunk_n, pa, pb, pg, count, res, gaps)
+    return res, gaps
+
+
+@njit(cache=True, parallel=True)
+def _sort_pairs_par(parts, chunk_base, chunk_n, pa, pb, pg, n_el):
+    """:func:`_sort_pairs` over numba threads, one range of first elements each (the same result)."""
+    count = np.empty(n_el, np.int64)
+    n_t = parts.shape[0] - 1
+    tot_t = np.zeros(n_t, np.int64)
+    for t in prange(n_t):
+        tot_t[t] = _count_part(parts[t], parts[t + 1], chunk_base, chunk_n, pa, count)
+    tot = np.zeros(n_t + 1, np.int64)
+    for t in range(n_t):
+        tot[t + 1] = tot[t] + tot_t[t]
+    res = np.empty((tot[-1], 2), np.int64)
+    gaps = np.empty(tot[-1])
+    for t in prange(n_t):
+        _place_part(parts[t], parts[t + 1], tot[t], chunk_base, chunk_n, pa, pb, pg, count, res, gaps)
+    return res, gaps
+
+
+@njit(cache=True)
+def _build_pairs_gaps(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor, reach=2,
+                      n_chunks=1, parallel=False, cap_per_el=12, n_parts=2):
+    """Candidate segment pairs whose surfaces are at most ``skin`` apart (Verlet list), with gaps.
+
+    Spatial hashing: boxes inflated by ``radius + skin / 2`` are binned by their centres into a
+    grid of cells ``1 / reach`` of the largest box extent along each axis (boxes that overlap have
+    centres at most that extent apart), counting-sorted by cell (a dense table of cell starts, no
+    comparison sort); each element looks at the ``(2 reach + 1)^3`` cells around its own for
+    partners later in cell order whose boxes overlap, whose boxes' Euclidean distance is within
+    the skin, that are not excluded and whose exact surface distance is at most ``skin``. Half
+    cells (``reach = 2``) test ~40 % fewer boxes than cells of the full extent with 27 neighbours.
+    The pairs are put in order by a counting sort on the first element and an insertion sort of
+    each element's few partners. No contact can be missed while the skin test of
+    ``_affine_skin_test`` holds. Cost O(E + P + cells).
+
+    Parameters
+    ----------
+    n_chunks : number of chunks (of the elements in cell order) searched independently (>= 1).
+    parallel : search and sort the chunks over numba threads (the result is the same).
+    cap_per_el : initial room for pairs per element of a chunk (a chunk that overflows is searched
+        again with twice the room: rare; the result is the same).
+    n_parts : with ``parallel``, ranges of first elements sorted independently (one per thread:
+        each part reads the whole unsorted list).
+
+    Returns
+    -------
+    pairs : (P, 2) int64, rows (i, j) with i < j, sorted lexicographically.
+    gaps : (P,) float64 lower bounds of the surface gaps now [m], as ``contact._pair_gaps``.
+    """
+    n_el = elements.shape[0]
+    if n_el == 0:
+        return np.empty((0, 2), np.int64), np.empty(0)
+    lo = np.empty((n_el, 3))
+    hi = np.empty((n_el, 3))
+    h, big = _element_boxes(x, elements, radius, skin, lo, hi)
+    gmin, cs, dims = _cell_grid(lo, hi, h, reach)
+    keys, start, sbox, sseg, sint = _sort_into_cells(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi,
+                                                     lo, hi, gmin, cs, dims, reach)
+    box_tol = 64.0 * 2.220446049250313e-16 * big  # (round-off of box corners and closest points)
+    nc = max(1, min(n_chunks, n_el))
+    bounds = np.empty(nc + 1, np.int64)
+    for c in range(nc + 1):
+        bounds[c] = (c * n_el) // nc
+    chunk_cap = np.empty(nc, np.int64)
+    for c in range(nc):
+        chunk_cap[c] = cap_per_el * (bounds[c + 1] - bounds[c]) + 16
+    chunk_base = np.zeros(nc + 1, np.int64)
+    for c in range(nc):
+        chunk_base[c + 1] = chunk_base[c] + chunk_cap[c]
+    chunk_n = np.zeros(nc, np.int64)
+    todo = np.ones(nc, np.bool_)
+    pa = np.empty(chunk_base[nc], np.int64)
+    pb = np.empty(chunk_base[nc], np.int64)
+    pg = np.empty(chunk_base[nc])
+    while True:
+        if parallel:
+            _scan_chunks_par(bounds, todo, skin, exclusion_factor, box_tol, reach, dims, keys, start, sbox, sseg,
+                             sint, pa, pb, pg, chunk_base, chunk_cap, chunk_n)
+        else:
+            _scan_chunks(bounds, todo, skin, exclusion_factor, box_tol, reach, dims, keys, start, sbox, sseg, sint,
+                         pa, pb, pg, chunk_base, chunk_cap, chunk_n)
+        n_fail = 0
+        for c in range(nc):
+            todo[c] = chunk_n[c] < 0
+            n_fail += todo[c]
+        if n_fail == 0:
+            break
+        # the chunks that overflowed get twice the room and are searched again; the others' pairs move
+        new_cap = chunk_cap.copy()
+        new_base = np.zeros(nc + 1, np.int64)
+        for c in range(nc):
+            if todo[c]:
+                new_cap[c] *= 2
+            new_base[c + 1] = new_base[c] + new_cap[c]
+        na = np.empty(new_base[nc], np.int64)
+        nb = np.empty(new_base[nc], np.int64)
+        ng = np.empty(new_base[nc])
+        for c in range(nc):
+            if not todo[c]:
+                m = chunk_n[c]
+                na[new_base[c]:new_base[c] + m] = pa[chunk_base[c]:chunk_base[c] + m]
+                nb[new_base[c]:new_base[c] + m] = pb[chunk_base[c]:chunk_base[c] + m]
+                ng[new_base[c]:new_base[c] + m] = pg[chunk_base[c]:chunk_base[c] + m]
+        pa = na
+        pb = nb
+        pg = ng
+        chunk_cap = new_cap
+        chunk_base = new_base
+    n_parts = max(1, min(n_parts, n_el)) if parallel else 1
+    parts = np.empty(n_parts + 1, np.int64)
+    for t in range(n_parts + 1):
+        parts[t] = (t * n_el) // n_parts
+    if parallel:
+        return _sort_pairs_par(parts, chunk_base, chunk_n, pa, pb, pg, n_el)
+    return _sort_pairs(parts, chunk_base, chunk_n, pa, pb, pg, n_el)
+
+
+@njit(cache=True)
+def _build_pairs(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor):
+    """The pairs of :func:`_build_pairs_gaps` alone: (P, 2) int64, sorted lexicographically."""
+    return _build_pairs_gaps(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor)[0]
