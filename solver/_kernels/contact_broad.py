@@ -34,6 +34,8 @@ from numba import njit, prange
 from ct2fibre._shared._segment_kernels import PARALLEL_SIN2 as _PARALLEL_SIN2
 from ct2fibre._shared._segment_kernels import segment_closest_params as _closest_params
 
+#: share of elements whose boxes may exceed the extent the cells are sized from (searched apart)
+_OVERSIZE_FRAC = 0.005
 #: relative margin of the box-distance filter (round-off of the boxes and of the closest points)
 _BOX_TOL = 1e-9
 
@@ -46,7 +48,7 @@ def _element_boxes(x, elements, radius, skin, lo, hi):
     magnitude [m] (the scale of the round-off).
     """
     h = np.zeros(3)
-    big = 0.0
+    x_abs = 0.0
     for e in range(elements.shape[0]):
         a0 = elements[e, 0]
         a1 = elements[e, 1]
@@ -57,17 +59,45 @@ def _element_boxes(x, elements, radius, skin, lo, hi):
             lo[e, d] = l
             hi[e, d] = u
             h[d] = max(h[d], u - l)
-            big = max(big, abs(l), abs(u))
-    return h, big
+            x_abs = max(x_abs, abs(l), abs(u))
+    return h, x_abs
+
+
+@njit(cache=True)
+def _extent_quantile(lo, hi, h_max, frac):
+    """Per axis, a box extent [m] that all but about ``frac`` of the elements stay within.
+
+    The upper edge of the histogram bin (1024 bins up to the largest extent ``h_max``) in which
+    the count of larger extents drops to ``frac · E`` or below; at most ``h_max``.
+    """
+    n_el = lo.shape[0]
+    n_bin = 1024
+    out = h_max.copy()
+    hist = np.zeros(n_bin + 1, np.int64)
+    for d in range(3):
+        if h_max[d] <= 0.0:
+            continue
+        hist[:] = 0
+        w = h_max[d] / n_bin
+        for e in range(n_el):
+            hist[min(np.int64((hi[e, d] - lo[e, d]) / w), n_bin)] += 1
+        above = n_el
+        for b in range(n_bin + 1):
+            above -= hist[b]
+            if above <= frac * n_el:
+                out[d] = min((b + 1) * w, h_max[d])
+                break
+    return out
 
 
 @njit(cache=True)
 def _cell_grid(lo, hi, h, reach):
     """Grid of the box centres: origin ``gmin`` (3,), cell size ``cs`` (3,) [m], ``dims`` (3,) int64.
 
-    Cells are ``h / reach`` (boxes that overlap have centres at most ``h`` apart: at most
-    ``reach`` cells), ``reach`` cells of margin on each side; enlarged while the dense table of
-    cell starts would exceed ~8 entries per element (a sparse, spread-out model; still exact).
+    Cells are ``h / reach`` (boxes of extents up to ``h`` that overlap have centres at most ``h``
+    apart: at most ``reach`` cells), ``reach`` cells of margin on each side; enlarged while the
+    dense table of cell starts would exceed ~8 entries per element (a sparse, spread-out model;
+    still exact).
     """
     n_el = lo.shape[0]
     gmin = np.full(3, np.inf)
@@ -94,7 +124,7 @@ def _cell_grid(lo, hi, h, reach):
 
 
 @njit(cache=True)
-def _sort_into_cells(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo, hi, gmin, cs, dims, reach):
+def _sort_into_cells(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo, hi, gmin, cs, dims, reach, h):
     """Counting sort of the elements by cell, and the search's data in that order.
 
     Returns
@@ -102,7 +132,8 @@ def _sort_into_cells(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo, 
     keys : (E,) cell of each element; start : (cells + 1,) first sorted position of each cell;
     sbox : (E, 6) boxes (lo, hi) in sorted order;
     sseg : (E, 9) end points (x0, y0, z0, x1, y1, z1), radius, arc range (s_lo, s_hi) in sorted order;
-    sint : (E, 4) int64 nodes (2), fibre and element index in sorted order.
+    sint : (E, 5) int64 nodes (2), fibre, element index and 1 if the box is oversize (an extent
+        above ``h``) in sorted order.
     """
     n_el = elements.shape[0]
     n_cells = dims[0] * dims[1] * dims[2]
@@ -120,7 +151,7 @@ def _sort_into_cells(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo, 
     fill = start[:-1].copy()
     sbox = np.empty((n_el, 6))
     sseg = np.empty((n_el, 9))
-    sint = np.empty((n_el, 4), np.int64)
+    sint = np.empty((n_el, 5), np.int64)
     for e in range(n_el):  # element order within a cell
         q = fill[keys[e]]
         fill[keys[e]] += 1
@@ -138,18 +169,26 @@ def _sort_into_cells(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo, 
         sint[q, 1] = a1
         sint[q, 2] = elem_fibre[e]
         sint[q, 3] = e
+        sint[q, 4] = 0
+        for d in range(3):
+            if hi[e, d] - lo[e, d] > h[d]:
+                sint[q, 4] = 1
     return keys, start, sbox, sseg, sint
 
 
 @njit(cache=True)
-def _scan_range(q_lo, q_hi, skin, exclusion_factor, box_tol, reach, dims, keys, start, sbox, sseg, sint,
+def _scan_range(q_lo, q_hi, skin, exclusion_factor, box_tol, reach, dims, cs, h_max, keys, start, sbox, sseg, sint,
                 pa, pb, pg, base, cap):
-    """Pairs of the elements at sorted positions ``q_lo <= ii < q_hi`` with partners later in that order.
+    """Pairs of the elements at sorted positions ``q_lo <= ii < q_hi`` (with partners later in that
+    order, or any partner for an oversize element).
 
-    Each unordered pair whose surfaces are at most ``skin`` apart is found once, from the one
-    earlier in cell order, and written as (lower, higher element) with its gap lower bound (as
-    ``solver._kernels.contact._pair_gaps``) into ``pa``, ``pb``, ``pg`` from ``base`` on, at most
-    ``cap``. Returns the number written, or -1 if they do not fit.
+    Each unordered pair whose surfaces are at most ``skin`` apart is found once and written as
+    (lower, higher element) with its gap lower bound (as ``solver._kernels.contact._pair_gaps``)
+    into ``pa``, ``pb``, ``pg`` from ``base`` on, at most ``cap``: a pair of two normal elements
+    from the one earlier in cell order (``reach`` cells around it cover every partner), a pair
+    with an oversize element (a box extent above the cell sizing, ``sint[:, 4]``) from the
+    oversize one (or the earlier of two), which looks at all cells within its own half extent
+    plus half the largest (``h_max``). Returns the number written, or -1 if they do not fit.
     """
     n = 0
     par_tol = np.sqrt(_PARALLEL_SIN2)
@@ -173,16 +212,29 @@ def _scan_range(q_lo, q_hi, skin, exclusion_factor, box_tol, reach, dims, keys, 
         i0 = sint[ii, 0]
         i1 = sint[ii, 1]
         fi = sint[ii, 2]
-        for dz in range(-reach, reach + 1):
-            for dy in range(-reach, reach + 1):
-                kb = (c1 + dy) * d0 + (c2 + dz) * d01 + c0
-                # the cells c0 - reach .. c0 + reach of this row are contiguous in the table
-                for q in range(max(start[kb - reach], ii + 1), start[kb + reach + 1]):
+        big = sint[ii, 4] != 0
+        if big:  # partners' centres within (own extent + largest extent) / 2 per axis
+            rx = min(np.int64(0.5 * (ahx - alx + h_max[0]) / cs[0]) + 1, d0)
+            ry = min(np.int64(0.5 * (ahy - aly + h_max[1]) / cs[1]) + 1, dims[1])
+            rz = min(np.int64(0.5 * (ahz - alz + h_max[2]) / cs[2]) + 1, dims[2])
+            q_first = 0
+        else:
+            rx = reach
+            ry = reach
+            rz = reach
+            q_first = ii + 1  # each pair once: the partner later in cell order
+        for dz in range(max(-rz, -c2), min(rz, dims[2] - 1 - c2) + 1):
+            for dy in range(max(-ry, -c1), min(ry, dims[1] - 1 - c1) + 1):
+                row = (c1 + dy) * d0 + (c2 + dz) * d01
+                # the cells c0 - rx .. c0 + rx of this row are contiguous in the table
+                for q in range(max(start[row + max(c0 - rx, 0)], q_first), start[row + min(c0 + rx, d0 - 1) + 1]):
                     gx = max(alx - sbox[q, 3], sbox[q, 0] - ahx)
                     gy = max(aly - sbox[q, 4], sbox[q, 1] - ahy)
                     gz = max(alz - sbox[q, 5], sbox[q, 2] - ahz)
                     if gx > 0.0 or gy > 0.0 or gz > 0.0:
                         continue  # inflated boxes apart
+                    if sint[q, 4] != 0 and (not big or q < ii):
+                        continue  # an oversize partner finds this pair (or found it: the earlier of two)
                     rq = sseg[q, 6]
                     # Euclidean distance of the segments' own boxes (a lower bound of their distance;
                     # per axis the inflated boxes' gap plus both inflations r + skin / 2)
@@ -245,24 +297,24 @@ def _scan_range(q_lo, q_hi, skin, exclusion_factor, box_tol, reach, dims, keys, 
 
 
 @njit(cache=True)
-def _scan_chunks(bounds, todo, skin, exclusion_factor, box_tol, reach, dims, keys, start, sbox, sseg, sint,
-                 pa, pb, pg, chunk_base, chunk_cap, chunk_n):
+def _scan_chunks(bounds, todo, skin, exclusion_factor, box_tol, reach, dims, cs, h_max, keys, start, sbox, sseg,
+                 sint, pa, pb, pg, chunk_base, chunk_cap, chunk_n):
     """:func:`_scan_range` of each chunk ``c`` with ``todo[c]`` (sorted positions ``bounds[c]`` to
     ``bounds[c + 1]``, output slice ``chunk_base[c]``, ``chunk_cap[c]``) into ``chunk_n[c]`` (serial)."""
     for c in range(bounds.shape[0] - 1):
         if todo[c]:
-            chunk_n[c] = _scan_range(bounds[c], bounds[c + 1], skin, exclusion_factor, box_tol, reach, dims, keys,
-                                     start, sbox, sseg, sint, pa, pb, pg, chunk_base[c], chunk_cap[c])
+            chunk_n[c] = _scan_range(bounds[c], bounds[c + 1], skin, exclusion_factor, box_tol, reach, dims, cs,
+                                     h_max, keys, start, sbox, sseg, sint, pa, pb, pg, chunk_base[c], chunk_cap[c])
 
 
 @njit(cache=True, parallel=True)
-def _scan_chunks_par(bounds, todo, skin, exclusion_factor, box_tol, reach, dims, keys, start, sbox, sseg, sint,
-                     pa, pb, pg, chunk_base, chunk_cap, chunk_n):
+def _scan_chunks_par(bounds, todo, skin, exclusion_factor, box_tol, reach, dims, cs, h_max, keys, start, sbox,
+                     sseg, sint, pa, pb, pg, chunk_base, chunk_cap, chunk_n):
     """:func:`_scan_chunks` over numba threads."""
     for c in prange(bounds.shape[0] - 1):
         if todo[c]:
-            chunk_n[c] = _scan_range(bounds[c], bounds[c + 1], skin, exclusion_factor, box_tol, reach, dims, keys,
-                                     start, sbox, sseg, sint, pa, pb, pg, chunk_base[c], chunk_cap[c])
+            chunk_n[c] = _scan_range(bounds[c], bounds[c + 1], skin, exclusion_factor, box_tol, reach, dims, cs,
+                                     h_max, keys, start, sbox, sseg, sint, pa, pb, pg, chunk_base[c], chunk_cap[c])
 
 
 @njit(cache=True)
@@ -348,7 +400,7 @@ def _sort_pairs_par(parts, chunk_base, chunk_n, pa, pb, pg, n_el):
 
 @njit(cache=True)
 def _build_pairs_gaps(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor, reach=2,
-                      n_chunks=1, parallel=False, cap_per_el=12, n_parts=2):
+                      n_chunks=1, parallel=False, cap_per_el=12, n_parts=2, oversize_frac=_OVERSIZE_FRAC):
     """Candidate segment pairs whose surfaces are at most ``skin`` apart (Verlet list), with gaps.
 
     Spatial hashing: boxes inflated by ``radius + skin / 2`` are binned by their centres into a
@@ -370,6 +422,9 @@ def _build_pairs_gaps(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_h
         again with twice the room: rare; the result is the same).
     n_parts : with ``parallel``, ranges of first elements sorted independently (one per thread:
         each part reads the whole unsorted list).
+    oversize_frac : the cells are sized from the box extent all but about this fraction of the
+        elements stay within; the few larger ones search their own, larger neighbourhoods
+        (0: from the largest extent, no oversize elements). The result is the same.
 
     Returns
     -------
@@ -381,11 +436,12 @@ def _build_pairs_gaps(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_h
         return np.empty((0, 2), np.int64), np.empty(0)
     lo = np.empty((n_el, 3))
     hi = np.empty((n_el, 3))
-    h, big = _element_boxes(x, elements, radius, skin, lo, hi)
+    h_max, x_abs = _element_boxes(x, elements, radius, skin, lo, hi)
+    h = _extent_quantile(lo, hi, h_max, oversize_frac)  # cells from the bulk of the extents
     gmin, cs, dims = _cell_grid(lo, hi, h, reach)
     keys, start, sbox, sseg, sint = _sort_into_cells(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi,
-                                                     lo, hi, gmin, cs, dims, reach)
-    box_tol = 64.0 * 2.220446049250313e-16 * big  # (round-off of box corners and closest points)
+                                                     lo, hi, gmin, cs, dims, reach, h)
+    box_tol = 64.0 * 2.220446049250313e-16 * x_abs  # (round-off of box corners and closest points)
     nc = max(1, min(n_chunks, n_el))
     bounds = np.empty(nc + 1, np.int64)
     for c in range(nc + 1):
@@ -403,11 +459,11 @@ def _build_pairs_gaps(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_h
     pg = np.empty(chunk_base[nc])
     while True:
         if parallel:
-            _scan_chunks_par(bounds, todo, skin, exclusion_factor, box_tol, reach, dims, keys, start, sbox, sseg,
-                             sint, pa, pb, pg, chunk_base, chunk_cap, chunk_n)
+            _scan_chunks_par(bounds, todo, skin, exclusion_factor, box_tol, reach, dims, cs, h_max, keys, start,
+                             sbox, sseg, sint, pa, pb, pg, chunk_base, chunk_cap, chunk_n)
         else:
-            _scan_chunks(bounds, todo, skin, exclusion_factor, box_tol, reach, dims, keys, start, sbox, sseg, sint,
-                         pa, pb, pg, chunk_base, chunk_cap, chunk_n)
+            _scan_chunks(bounds, todo, skin, exclusion_factor, box_tol, reach, dims, cs, h_max, keys, start, sbox,
+                         sseg, sint, pa, pb, pg, chunk_base, chunk_cap, chunk_n)
         n_fail = 0
         for c in range(nc):
             todo[c] = chunk_n[c] < 0

@@ -548,3 +548,33 @@ def test_parallel_rebuild_gives_the_serial_pair_list():
         lists.append((c.pairs, c._g_ref.copy()))
     assert len(lists[0][0]) > 1000
     _same_list(lists[1], lists[0])
+
+
+def _with_transverse(x, el, n_across, seed):
+    """A bundle plus ``n_across`` long single elements across it in various directions (oversize boxes)."""
+    rng = np.random.default_rng(seed)
+    xs, els = [x], [el]
+    off = len(x)
+    for k in range(n_across):
+        d = np.zeros(3)
+        d[k % 3] = 1.0
+        d += rng.normal(scale=0.2, size=3)
+        c = rng.uniform(-20e-6, 20e-6, 3) * [1, 1, 4]
+        xs.append(np.array([c - 40e-6 * d, c + 40e-6 * d]))
+        els.append(np.array([[off, off + 1]]))
+        off += 2
+    return np.vstack(xs), np.vstack(els)
+
+
+@pytest.mark.parametrize("n_across", [1, 6])
+def test_oversize_elements_among_axial_ones_match_brute_force(n_across):
+    x, el = _with_transverse(*random_bundle(30, 20, seed=11, spread=20e-6), n_across, seed=n_across)
+    args = _broad_args(x, el, 4e-6)
+    ref = K._brute_force_pairs(*args)
+    over = np.flatnonzero(np.isin(ref, np.arange(len(el) - n_across, len(el))).any(axis=1))
+    assert len(over) >= 2 * n_across  # the transverse elements cross the bundle
+    for frac in (0.0, 0.005, 0.05, 0.5):  # cells from the largest extent .. from the median
+        for par in (False, True):
+            got = K._build_pairs_gaps(*args, 2, 7, par, 12, 2, frac)
+            assert np.array_equal(got[0], ref)
+            _same_list(got, K._build_pairs_gaps(*args, 2, 1, False, 12, 2, 0.0))
