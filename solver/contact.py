@@ -323,8 +323,15 @@ class BeamContact:
     parallel : bool, optional
         Run the pair kernel on numba threads (same results). Default: serial. On 2 idle
         cores a 3 mm ring-spun yarn (57,537 elements) took 27.6 ms CPU (about 21 ms wall) per
-        step of pair forces in parallel against 18.4 ms serial: the pair loop is bound by
-        memory traffic and the per-thread scatter, so threads do not pay here.
+        step of pair forces in parallel against 18.4 ms serial: with ``pairing="groups"`` the
+        group minima (pass 2) stay serial and cost as much as the closest points (7 of 18 ms),
+        and OpenMP's spinning threads take the core from that serial part whenever another
+        process runs (``benchmarks/bench_contact.py --tables P``).
+    parallel_rebuild : bool, optional
+        Run the pair-list rebuild on numba threads (the same list, bit for bit), from
+        ``PARALLEL_REBUILD_MIN_ELEMENTS`` elements. Default: as ``parallel``. With two free
+        cores 1.9x faster at 3 and 15 mm (ring-spun yarn); when another process keeps one core
+        busy it is 5-30 % slower than serial (``benchmarks/bench_contact.py --tables R``).
     name : str, default "contact"
 
     Attributes
@@ -358,7 +365,7 @@ class BeamContact:
                  damping_ratio: float = 0.1, exclusion_radii: float = 2.0,
                  overclosure: str = "report", overclosure_ramp_s: float | None = None,
                  contact_radius: str = "fibre", pairing: str = "nodes", parallel: bool | None = None,
-                 name: str = "contact") -> None:
+                 parallel_rebuild: bool | None = None, name: str = "contact") -> None:
         self.friction = _positive("friction", friction, allow_zero=True)
         self.friction_static = (self.friction if friction_static is None
                                 else _positive("friction_static", friction_static, allow_zero=True))
@@ -385,6 +392,7 @@ class BeamContact:
         self.pairing = pairing
         self._groups = pairing == "groups"
         self.parallel = None if parallel is None else bool(parallel)
+        self.parallel_rebuild = None if parallel_rebuild is None else bool(parallel_rebuild)
         self.name = str(name)
         self._prepared = False
 
@@ -394,7 +402,8 @@ class BeamContact:
         a = system_arrays(system)
         self._el = a["elements"]
         self._par = bool(self.parallel)  # None: serial (see the class docstring)
-        self._par_rebuild = self._par and self._el.shape[0] >= PARALLEL_REBUILD_MIN_ELEMENTS
+        par_rb = self._par if self.parallel_rebuild is None else self.parallel_rebuild
+        self._par_rebuild = par_rb and self._el.shape[0] >= PARALLEL_REBUILD_MIN_ELEMENTS
         self._r = contact_radii(a["radius"], a["chain"], self.contact_radius)
         self._fibre = a["fibre"]
         self._s_lo = a["s_lo"]

@@ -353,6 +353,11 @@ class ContactConfig:
     pairing : {"groups", "nodes"}
         How segment pairs become contacts (:class:`solver.BeamContact`): ``"groups"`` (default,
         a continuous contact potential for kinked tracked fibres) or ``"nodes"`` (node rules).
+    threads : {"serial", "rebuild", "parallel"}
+        Numba threads for contact: none (default), the pair-list rebuild only (the same list;
+        1.9x faster with two free cores, slower when another process keeps a core busy), or
+        the rebuild and the pair forces (``BeamContact(parallel=..., parallel_rebuild=...)``).
+        Independent of ``[solver] threads`` (the beams).
     """
 
     friction: float = 0.3
@@ -360,6 +365,7 @@ class ContactConfig:
     overclosure: str = "keep"
     skin_um: float | None = None
     pairing: str = "groups"
+    threads: str = "serial"
 
     def __post_init__(self) -> None:
         _num("contact", "skin_um", self.skin_um, lo=0, lo_open=True, unit="μm", allow_none=True)
@@ -367,6 +373,7 @@ class ContactConfig:
         _num("contact", "penalty_scale", self.penalty_scale, lo=0, lo_open=True)
         _choice("contact", "overclosure", self.overclosure, ("keep", "report", "ramp"))
         _choice("contact", "pairing", self.pairing, ("groups", "nodes"))
+        _choice("contact", "threads", self.threads, ("serial", "rebuild", "parallel"))
 
 
 @dataclass(frozen=True)
