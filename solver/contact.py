@@ -638,9 +638,18 @@ class BeamContact:
         """(P, 2) int64 candidate element pairs of the current Verlet list (read-only copy)."""
         return self._pairs.copy()
 
-    def _alloc(self, p: int) -> None:
+    def _alloc(self, p: int, history_fill: bool = True) -> None:
+        """Pair arrays for ``p`` pairs (pooled), the groups of ``self._pairs``; ``history_fill=False``
+        leaves the friction history (``ut``, ``slip``, ``off``) unset for the caller to fill."""
         if self._groups:
-            self._grp_a, self._grp_b, self._n_grp = _k._pair_groups(self._pairs, self._chain, self._n_chain)
+            if self._par_rebuild:  # element ranges over threads (the same ids)
+                import numba
+
+                nt = numba.get_num_threads()
+                parts = (np.arange(nt + 1, dtype=np.int64) * self._el.shape[0]) // nt
+                self._grp_a, self._grp_b, self._n_grp = _k._pair_groups_parts(self._pairs, self._chain, parts, True)
+            else:
+                self._grp_a, self._grp_b, self._n_grp = _k._pair_groups(self._pairs, self._chain, self._n_chain)
             self._sw_a = self._side_weight[self._chain[self._pairs[:, 0]], self._chain[self._pairs[:, 1]]]
             self._sw_b = 1.0 - self._sw_a
         else:  # the node rules never read the groups
@@ -651,9 +660,9 @@ class BeamContact:
         # history alternates between two pools (the rebuild transfers from the old one)
         self._flip = 1 - getattr(self, "_flip", 0)
         h = str(self._flip)
-        self._ut = self._pooled("ut" + h, (p, 3), np.float64, 0.0)
-        self._slip = self._pooled("slip" + h, (p,), np.bool_, False)
-        self._off = self._pooled("off" + h, (p,), np.float64, 0.0)
+        self._ut = self._pooled("ut" + h, (p, 3), np.float64, 0.0 if history_fill else None)
+        self._slip = self._pooled("slip" + h, (p,), np.bool_, False if history_fill else None)
+        self._off = self._pooled("off" + h, (p,), np.float64, 0.0 if history_fill else None)
         self._p_fn = self._pooled("p_fn", (p,), np.float64, 0.0)
         self._p_ft = self._pooled("p_ft", (p, 3), np.float64, 0.0)
         self._p_n = self._pooled("p_n", (p, 3), np.float64, 0.0)
@@ -692,7 +701,7 @@ class BeamContact:
                                               self._s_hi, self.exclusion_radii)
         old, ut, slip, off = self._pairs, self._ut, self._slip, self._off
         self._pairs = new
-        self._alloc(new.shape[0])
+        self._alloc(new.shape[0], history_fill=False)  # (the transfer writes every pair's history)
         _k._transfer_history(old, new, max(self._el.shape[0], 1), ut, slip, off, self._ut, self._slip, self._off)
         self._x_ref[:] = x
         self._set_reference()

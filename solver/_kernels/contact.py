@@ -807,56 +807,147 @@ _pair_forces_par = njit(cache=True, parallel=True)(_renamed_copy(_pair_forces.py
 
 
 @njit(cache=True)
+def _groups_count_part(e_lo, e_hi, pairs, n_end):
+    """Pair ends of elements ``e_lo <= e < e_hi`` into ``n_end[e]``; returns their total."""
+    tot = 0
+    for e in range(e_lo, e_hi):
+        n_end[e] = 0
+    for k in range(pairs.shape[0]):
+        for side in range(2):
+            e = pairs[k, side]
+            if e >= e_lo and e < e_hi:
+                n_end[e] += 1
+                tot += 1
+    return tot
+
+
+@njit(cache=True)
+def _groups_place_part(e_lo, e_hi, p0, pairs, elem_chain, n_end, fill, ent, key, ids):
+    """Group ids of the pair ends of elements ``e_lo <= e < e_hi``, counted from 0 in this part.
+
+    The ends (entry q < P: side a of pair q, q >= P: side b of pair q - P) go to ``ent``, ``key``
+    (partner chain) from ``p0`` on, element by element (counting sort, list order kept), each
+    element's few entries insertion-sorted by partner chain. Returns the part's number of groups.
+    """
+    n_p = pairs.shape[0]
+    p = p0
+    for e in range(e_lo, e_hi):
+        fill[e] = p
+        p += n_end[e]
+    for k in range(n_p):
+        for side in range(2):
+            e = pairs[k, side]
+            if e >= e_lo and e < e_hi:
+                q = fill[e]
+                fill[e] += 1
+                ent[q] = k + side * n_p
+                key[q] = elem_chain[pairs[k, 1 - side]]
+    n_grp = 0
+    for e in range(e_lo, e_hi):
+        hi = fill[e]
+        lo = hi - n_end[e]
+        for q in range(lo + 1, hi):
+            ke = key[q]
+            en = ent[q]
+            r = q - 1
+            while r >= lo and key[r] > ke:
+                key[r + 1] = key[r]
+                ent[r + 1] = ent[r]
+                r -= 1
+            key[r + 1] = ke
+            ent[r + 1] = en
+        for q in range(lo, hi):
+            if q > lo and key[q] != key[q - 1]:
+                n_grp += 1
+            ids[ent[q]] = n_grp
+        if hi > lo:
+            n_grp += 1
+    return n_grp
+
+
+@njit(cache=True)
+def _groups_offset(q_lo, q_hi, ent, ids, offset):
+    """Add ``offset`` to the group ids of the entries ``q_lo <= q < q_hi``."""
+    if offset != 0:
+        for q in range(q_lo, q_hi):
+            ids[ent[q]] += offset
+
+
+@njit(cache=True)
+def _pair_groups_parts(pairs, elem_chain, parts, parallel):
+    """:func:`_pair_groups` with the elements cut into ``parts`` (ranges), over threads if ``parallel``."""
+    n_p = pairs.shape[0]
+    n_el = parts[-1]
+    n_end = np.zeros(n_el, np.int64)
+    fill = np.zeros(n_el, np.int64)
+    ent = np.empty(2 * n_p, np.int64)
+    key = np.empty(2 * n_p, np.int64)
+    ids = np.empty(2 * n_p, np.int64)
+    cnt = np.zeros(parts.shape[0], np.int64)  # entries, then groups per part (and the total last)
+    if parallel:
+        _groups_par(pairs, elem_chain, parts, n_end, fill, ent, key, ids, cnt)
+    else:
+        _groups_ser(pairs, elem_chain, parts, n_end, fill, ent, key, ids, cnt)
+    return ids[:n_p].copy(), ids[n_p:].copy(), cnt[-1]
+
+
+@njit(cache=True)
+def _groups_ser(pairs, elem_chain, parts, n_end, fill, ent, key, ids, cnt):
+    """The three phases of :func:`_pair_groups_parts`, serial; ``cnt[-1]`` receives the number of groups."""
+    n_t = parts.shape[0] - 1
+    for t in range(n_t):
+        cnt[t] = _groups_count_part(parts[t], parts[t + 1], pairs, n_end)
+    p0 = _exclusive_sum(cnt)
+    for t in range(n_t):
+        cnt[t] = _groups_place_part(parts[t], parts[t + 1], p0[t], pairs, elem_chain, n_end, fill, ent, key, ids)
+    g0 = _exclusive_sum(cnt)
+    for t in range(n_t):
+        _groups_offset(p0[t], p0[t + 1], ent, ids, g0[t])
+    cnt[-1] = g0[-1]
+
+
+@njit(cache=True, parallel=True)
+def _groups_par(pairs, elem_chain, parts, n_end, fill, ent, key, ids, cnt):
+    """:func:`_groups_ser` over numba threads, one part each."""
+    n_t = parts.shape[0] - 1
+    for t in prange(n_t):
+        cnt[t] = _groups_count_part(parts[t], parts[t + 1], pairs, n_end)
+    p0 = _exclusive_sum(cnt)
+    for t in prange(n_t):
+        cnt[t] = _groups_place_part(parts[t], parts[t + 1], p0[t], pairs, elem_chain, n_end, fill, ent, key, ids)
+    g0 = _exclusive_sum(cnt)
+    for t in prange(n_t):
+        _groups_offset(p0[t], p0[t + 1], ent, ids, g0[t])
+    cnt[-1] = g0[-1]
+
+
+@njit(cache=True)
+def _exclusive_sum(a):
+    """Exclusive prefix sums of ``a`` (same length)."""
+    out = np.empty_like(a)
+    acc = 0
+    for t in range(a.shape[0]):
+        out[t] = acc
+        acc += a[t]
+    return out
+
+
+@njit(cache=True)
 def _pair_groups(pairs, elem_chain, n_chain):
     """Group ids of each pair seen from either element: one group per (element, partner chain).
 
     Returns ``(grp_a, grp_b, n_grp)``; ``grp_a[k]`` is the group of element ``pairs[k, 0]``
     with the chain of ``pairs[k, 1]``, ``grp_b[k]`` the reverse. Ids ascend with
     ``(element, partner chain)``. O(P): the pair ends are counting-sorted by element and each
-    element's few entries insertion-sorted by partner chain.
+    element's few entries insertion-sorted by partner chain (serial; :func:`_pair_groups_parts`
+    cuts the elements into ranges, over threads: the same ids).
     """
-    n_p = pairs.shape[0]
     n_el = 0
-    for k in range(n_p):
+    for k in range(pairs.shape[0]):
         n_el = max(n_el, pairs[k, 0] + 1, pairs[k, 1] + 1)
-    first = np.zeros(n_el + 1, np.int64)
-    for k in range(n_p):
-        first[pairs[k, 0] + 1] += 1
-        first[pairs[k, 1] + 1] += 1
-    for e in range(n_el):
-        first[e + 1] += first[e]
-    pos = first[:-1].copy()
-    ent = np.empty(2 * n_p, np.int64)  # entry q < n_p: side a of pair q; q >= n_p: side b of pair q - n_p
-    key = np.empty(2 * n_p, np.int64)  # partner chain of each entry
-    for k in range(n_p):
-        p = pos[pairs[k, 0]]
-        pos[pairs[k, 0]] += 1
-        ent[p] = k
-        key[p] = elem_chain[pairs[k, 1]]
-        p = pos[pairs[k, 1]]
-        pos[pairs[k, 1]] += 1
-        ent[p] = n_p + k
-        key[p] = elem_chain[pairs[k, 0]]
-    ids = np.empty(2 * n_p, np.int64)
-    n_grp = 0
-    for e in range(n_el):
-        for p in range(first[e] + 1, first[e + 1]):
-            ke = key[p]
-            en = ent[p]
-            q = p - 1
-            while q >= first[e] and key[q] > ke:
-                key[q + 1] = key[q]
-                ent[q + 1] = ent[q]
-                q -= 1
-            key[q + 1] = ke
-            ent[q + 1] = en
-        for p in range(first[e], first[e + 1]):
-            if p > first[e] and key[p] != key[p - 1]:
-                n_grp += 1
-            ids[ent[p]] = n_grp
-        if first[e + 1] > first[e]:
-            n_grp += 1
-    return ids[:n_p].copy(), ids[n_p:].copy(), n_grp
+    parts = np.zeros(2, np.int64)
+    parts[1] = n_el
+    return _pair_groups_parts(pairs, elem_chain, parts, False)
 
 
 @njit(cache=True)

@@ -149,12 +149,15 @@ def _sort_into_cells(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo, 
     for k in range(n_cells):
         start[k + 1] += start[k]
     fill = start[:-1].copy()
+    order = np.empty(n_el, np.int64)
+    for e in range(n_el):  # counting sort by cell; element order within a cell
+        order[fill[keys[e]]] = e
+        fill[keys[e]] += 1
     sbox = np.empty((n_el, 6))
     sseg = np.empty((n_el, 9))
     sint = np.empty((n_el, 5), np.int64)
-    for e in range(n_el):  # element order within a cell
-        q = fill[keys[e]]
-        fill[keys[e]] += 1
+    for q in range(n_el):  # gathered in sorted order (written in order: faster than scattered writes)
+        e = order[q]
         a0 = elements[e, 0]
         a1 = elements[e, 1]
         for d in range(3):

@@ -498,6 +498,11 @@ def test_pair_groups_number_by_element_and_partner_chain():
     keys = np.r_[pairs[:, 0] * n_chain + a["chain"][pairs[:, 1]], pairs[:, 1] * n_chain + a["chain"][pairs[:, 0]]]
     _, ref = np.unique(keys, return_inverse=True)  # ids ascending with (element, partner chain)
     assert n_grp == ref.max() + 1 and np.array_equal(np.r_[ga, gb], ref)
+    n_el = len(a["elements"])
+    for parts in ([0, n_el], [0, 7, 100, n_el], [0, 0, 50, 51, n_el]):  # element ranges, serial and threads
+        for par in (False, True):
+            ga2, gb2, n2 = K._pair_groups_parts(pairs, a["chain"], np.array(parts, np.int64), par)
+            assert n2 == n_grp and np.array_equal(ga2, ga) and np.array_equal(gb2, gb)
     pairs2, gaps = K._build_pairs_gaps(x, a["elements"], a["radius"], 5e-6, a["fibre"], a["s_lo"], a["s_hi"], 2.0)
     g = np.zeros(len(pairs))
     K._pair_gaps(x, a["elements"], a["radius"], pairs, g)
@@ -536,18 +541,21 @@ def test_broad_phase_overflow_restart_gives_the_same_list():
             _same_list(K._build_pairs_gaps(*args, 2, n_chunks, par, 0, 2), ref)
 
 
-def test_parallel_rebuild_gives_the_serial_pair_list():
+@pytest.mark.parametrize("pairing", ["nodes", "groups"])
+def test_parallel_rebuild_gives_the_serial_pair_list(pairing):
     x, el = random_bundle(120, 20, seed=9)  # 2,400 elements: the threaded rebuild
     lists = []
     for par in (False, True):
-        c = BeamContact(friction=0.3, parallel=par)
+        c = BeamContact(friction=0.3, parallel_rebuild=par, pairing=pairing)
         c.prepare(make_system(x, el), np.full(len(x), 1e-10))
-        assert c._par_rebuild == par
+        assert c._par_rebuild == par and not c._par
         y = x + np.random.default_rng(1).normal(scale=1e-6, size=x.shape)
         c._rebuild(y)
-        lists.append((c.pairs, c._g_ref.copy()))
+        lists.append((c.pairs, c._g_ref.copy(), c._grp_a.copy(), c._grp_b.copy(), c._n_grp))
     assert len(lists[0][0]) > 1000
     _same_list(lists[1], lists[0])
+    assert lists[1][4] == lists[0][4] and np.array_equal(lists[1][2], lists[0][2])
+    assert np.array_equal(lists[1][3], lists[0][3])
 
 
 def _with_transverse(x, el, n_across, seed):
