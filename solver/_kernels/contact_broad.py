@@ -124,8 +124,46 @@ def _cell_grid(lo, hi, h, reach):
 
 
 @njit(cache=True)
-def _sort_into_cells(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo, hi, gmin, cs, dims, reach, h):
-    """Counting sort of the elements by cell, and the search's data in that order.
+def _gather_cells(q_lo, q_hi, x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo, hi, h, order, sbox, sseg,
+                  sint):
+    """The search's data of sorted positions ``q_lo <= q < q_hi`` (element ``order[q]``), see
+    :func:`_sort_into_cells` (gathered in sorted order: sequential writes, faster than scattered)."""
+    for q in range(q_lo, q_hi):
+        e = order[q]
+        a0 = elements[e, 0]
+        a1 = elements[e, 1]
+        for d in range(3):
+            sbox[q, d] = lo[e, d]
+            sbox[q, 3 + d] = hi[e, d]
+            sseg[q, d] = x[a0, d]
+            sseg[q, 3 + d] = x[a1, d]
+        sseg[q, 6] = radius[e]
+        sseg[q, 7] = elem_s_lo[e]
+        sseg[q, 8] = elem_s_hi[e]
+        sint[q, 0] = a0
+        sint[q, 1] = a1
+        sint[q, 2] = elem_fibre[e]
+        sint[q, 3] = e
+        sint[q, 4] = 0
+        for d in range(3):
+            if hi[e, d] - lo[e, d] > h[d]:
+                sint[q, 4] = 1
+
+
+@njit(cache=True, parallel=True)
+def _gather_cells_par(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo, hi, h, order, sbox, sseg, sint):
+    """:func:`_gather_cells` of all positions over numba threads (64 chunks)."""
+    n_el = order.shape[0]
+    for c in prange(64):
+        _gather_cells((c * n_el) // 64, ((c + 1) * n_el) // 64, x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi,
+                      lo, hi, h, order, sbox, sseg, sint)
+
+
+@njit(cache=True)
+def _sort_into_cells(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo, hi, gmin, cs, dims, reach, h,
+                     parallel=False):
+    """Counting sort of the elements by cell, and the search's data in that order (gathered over
+    numba threads if ``parallel``).
 
     Returns
     -------
@@ -156,26 +194,11 @@ def _sort_into_cells(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo, 
     sbox = np.empty((n_el, 6))
     sseg = np.empty((n_el, 9))
     sint = np.empty((n_el, 5), np.int64)
-    for q in range(n_el):  # gathered in sorted order (written in order: faster than scattered writes)
-        e = order[q]
-        a0 = elements[e, 0]
-        a1 = elements[e, 1]
-        for d in range(3):
-            sbox[q, d] = lo[e, d]
-            sbox[q, 3 + d] = hi[e, d]
-            sseg[q, d] = x[a0, d]
-            sseg[q, 3 + d] = x[a1, d]
-        sseg[q, 6] = radius[e]
-        sseg[q, 7] = elem_s_lo[e]
-        sseg[q, 8] = elem_s_hi[e]
-        sint[q, 0] = a0
-        sint[q, 1] = a1
-        sint[q, 2] = elem_fibre[e]
-        sint[q, 3] = e
-        sint[q, 4] = 0
-        for d in range(3):
-            if hi[e, d] - lo[e, d] > h[d]:
-                sint[q, 4] = 1
+    if parallel:
+        _gather_cells_par(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo, hi, h, order, sbox, sseg, sint)
+    else:
+        _gather_cells(0, n_el, x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo, hi, h, order, sbox, sseg,
+                      sint)
     return keys, start, sbox, sseg, sint
 
 
@@ -443,7 +466,7 @@ def _build_pairs_gaps(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_h
     h = _extent_quantile(lo, hi, h_max, oversize_frac)  # cells from the bulk of the extents
     gmin, cs, dims = _cell_grid(lo, hi, h, reach)
     keys, start, sbox, sseg, sint = _sort_into_cells(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi,
-                                                     lo, hi, gmin, cs, dims, reach, h)
+                                                     lo, hi, gmin, cs, dims, reach, h, parallel)
     box_tol = 64.0 * 2.220446049250313e-16 * x_abs  # (round-off of box corners and closest points)
     nc = max(1, min(n_chunks, n_el))
     bounds = np.empty(nc + 1, np.int64)
