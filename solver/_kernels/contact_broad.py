@@ -3,21 +3,27 @@
 Cost
 ----
 ``_build_pairs_gaps`` — spatial hashing of inflated segment bounding boxes into a grid (cells
-half the largest inflated box extent along each axis), a counting sort by cell, a 5 x 5 x 5-cell
-search for partners later in cell order and a counting sort of the pairs on their first element
-(an insertion sort of each element's few partners): O(E + P + cells), never all-pairs, no
-comparison sort. Run only when the relative skin test fails (Verlet list;
-``solver._kernels.contact._affine_skin_test``). The search takes ~85 % of it (3 mm ring-spun yarn,
-57,537 elements, 460,384 pairs: boxes 1.5, cell sort 3.5, search 95, pair sort 13 ms).
+half the extent along each axis that all but 0.5 % of the boxes stay within), a counting sort by
+cell, a 5 x 5 x 5-cell search for partners later in cell order and a counting sort of the pairs
+on their first element (an insertion sort of each element's few partners): O(E + P + cells),
+never all-pairs, no comparison sort. Run only when the relative skin test fails (Verlet list;
+``solver._kernels.contact._affine_skin_test``). Before (a449530), on the ring-spun yarn at 3 mm
+(57,537 elements, 460,384 pairs; serial): boxes 1.5, cell sort 3.5, search 95, pair sort 13 ms.
 
 What the search reads per candidate is copied once into arrays in cell order (box, end points,
 radius, arc range, nodes, fibre), contiguous with its cell neighbours'. Boxes that overlap are
 tested against the Euclidean distance of the two segment boxes before the closest points (a
 lower bound of the segment distance: 17 -> 12 closest-point evaluations per element on the
-ring-spun yarn, 8 of them pairs). Searching in element order instead (partners of higher index:
-the list would come out sorted) was slower (129 against 89 ms): twice the candidates, and the
-index test is a coin toss for the branch predictor. The search writes into fixed arrays (growing
-an array inside it made it ~2x slower).
+ring-spun yarn, 8 of them pairs). The few elements whose box exceeds the sizing extent on some
+axis (a transverse element among axial ones) search all cells within half their own plus half
+the largest extent and own their pairs, so one of them no longer enlarges every cell. Together
+1.1x (3 mm) and 1.1x (15 mm) faster than before; the list, its order and the gaps are the same
+bit for bit. Tried and dropped: searching in element order (partners of higher index: the list
+would come out sorted) was slower (129 against 89 ms: twice the candidates, and the index test
+is a coin toss for the branch predictor); a two-pass pair sort (by buckets of 512 first elements,
+then by element) was slower than the direct counting sort (98 against 77 ms at 15 mm); cells of
+a third of the extent (reach 3) or the full extent (reach 1) gave no gain. The search writes
+into fixed arrays (growing an array inside it made it ~2x slower).
 
 Threads (``parallel=True``): the elements in cell order are cut into chunks searched over numba
 threads, each into its own slice of the output (a chunk that overflows is searched again with
