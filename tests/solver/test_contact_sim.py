@@ -230,3 +230,25 @@ def test_parallel_pair_kernel_gives_the_serial_results():
     assert e0.keys() == e1.keys()
     for key in e0:
         assert e1[key] == pytest.approx(e0[key], rel=1e-12, abs=1e-12 * abs(e0["external_work_J"])), key
+
+
+def test_parallel_rebuild_gives_the_serial_run(monkeypatch):
+    # the pair lists rebuilt over threads are the serial ones: the same run, bit for bit
+    import solver.contact as sc
+
+    monkeypatch.setattr(sc, "PARALLEL_REBUILD_MIN_ELEMENTS", 0)
+    runs = []
+    for par in (False, True):
+        x0, el, fib = twisted_bundle(7, 12, radius_m=R, compaction=0.98)
+        s = BeamSystem.from_arrays(x0, el, R, Material.pet(), element_fibre=fib)
+        c = BeamContact(friction=0.3, pairing="groups", overclosure="keep", parallel_rebuild=par, skin_m=0.2 * R)
+        top = np.arange(7) * 13 + 12
+        sim = Simulation(s, [FixedNodes(np.arange(7) * 13), ReferencePoint(top, displacement=SmoothRamp(
+            (4e-6, 2e-6, 0), 2e-6))], [c], mass_scaling=100.0)
+        sim.run(2e-6, n_records=2)
+        assert c._par_rebuild == par
+        runs.append((sim.x.copy(), sim.energies(), c.n_rebuilds, c.n_active))
+    (x0_, e0, r0, a0), (x1, e1, r1, a1) = runs
+    assert r0 > 3 and r0 == r1 and a0 > 10 and a0 == a1
+    assert np.array_equal(x0_, x1)
+    assert e0 == e1
