@@ -650,7 +650,8 @@ class BeamContact:
                 self._grp_a, self._grp_b, self._n_grp = _k._pair_groups_parts(self._pairs, self._chain, parts, True)
             else:
                 self._grp_a, self._grp_b, self._n_grp = _k._pair_groups(self._pairs, self._chain, self._n_chain)
-            self._sw_a = self._side_weight[self._chain[self._pairs[:, 0]], self._chain[self._pairs[:, 1]]]
+            self._sw_a = np.empty(p)
+            _k._side_weights(self._pairs, self._chain, self._side_weight, self._sw_a)
             self._sw_b = 1.0 - self._sw_a
         else:  # the node rules never read the groups
             self._grp_a = self._grp_b = np.zeros(p, np.int64)

@@ -807,70 +807,81 @@ _pair_forces_par = njit(cache=True, parallel=True)(_renamed_copy(_pair_forces.py
 
 
 @njit(cache=True)
-def _groups_count_part(e_lo, e_hi, pairs, n_end):
-    """Pair ends of elements ``e_lo <= e < e_hi`` into ``n_end[e]``; returns their total."""
-    tot = 0
-    for e in range(e_lo, e_hi):
-        n_end[e] = 0
-    for k in range(pairs.shape[0]):
-        for side in range(2):
-            e = pairs[k, side]
-            if e >= e_lo and e < e_hi:
-                n_end[e] += 1
-                tot += 1
-    return tot
+def _csr_by(pairs, side, n_el, elem_chain):
+    """Pair indices grouped by element ``pairs[:, side]`` (counting sort, list order kept):
+    ``(start (n_el + 1,), list (P,), chain of the other end (P,))``."""
+    n_p = pairs.shape[0]
+    start = np.zeros(n_el + 1, np.int64)
+    for k in range(n_p):
+        start[pairs[k, side] + 1] += 1
+    for e in range(n_el):
+        start[e + 1] += start[e]
+    fill = start[:-1].copy()
+    lst = np.empty(n_p, np.int64)
+    key = np.empty(n_p, np.int64)
+    for k in range(n_p):
+        e = pairs[k, side]
+        lst[fill[e]] = k
+        key[fill[e]] = elem_chain[pairs[k, 1 - side]]
+        fill[e] += 1
+    return start, lst, key
 
 
 @njit(cache=True)
-def _groups_place_part(e_lo, e_hi, p0, pairs, elem_chain, n_end, fill, ent, key, ids):
-    """Group ids of the pair ends of elements ``e_lo <= e < e_hi``, counted from 0 in this part.
+def _groups_part(e_lo, e_hi, pairs, elem_chain, a_start, a_list, a_key, b_start, b_list, b_key, max_deg, grp_a,
+                 grp_b):
+    """Group ids, counted from 0, of the pair ends of elements ``e_lo <= e < e_hi`` into ``grp_a``
+    (ends on side a, ``pairs[k, 0] = e``) and ``grp_b``; returns the part's number of groups.
 
-    The ends (entry q < P: side a of pair q, q >= P: side b of pair q - P) go to ``ent``, ``key``
-    (partner chain) from ``p0`` on, element by element (counting sort, list order kept), each
-    element's few entries insertion-sorted by partner chain. Returns the part's number of groups.
+    Each element's ends (from the two CSR lists ``a_*``, ``b_*``) are insertion-sorted by partner
+    chain (already in order where chains are numbered along the elements) and numbered by chain;
+    ``a_key``, ``b_key``: the partner chains of the lists (``a_key`` empty: read them).
     """
     n_p = pairs.shape[0]
-    p = p0
-    for e in range(e_lo, e_hi):
-        fill[e] = p
-        p += n_end[e]
-    for k in range(n_p):
-        for side in range(2):
-            e = pairs[k, side]
-            if e >= e_lo and e < e_hi:
-                q = fill[e]
-                fill[e] += 1
-                ent[q] = k + side * n_p
-                key[q] = elem_chain[pairs[k, 1 - side]]
+    key = np.empty(max_deg, np.int64)
+    ent = np.empty(max_deg, np.int64)
     n_grp = 0
     for e in range(e_lo, e_hi):
-        hi = fill[e]
-        lo = hi - n_end[e]
-        for q in range(lo + 1, hi):
+        m = 0
+        for q in range(b_start[e], b_start[e + 1]):  # pairs (a, e): partner a
+            key[m] = b_key[q]
+            ent[m] = n_p + b_list[q]
+            m += 1
+        for q in range(a_start[e], a_start[e + 1]):  # pairs (e, b): partner b
+            k = a_list[q]
+            key[m] = a_key[q] if a_key.shape[0] > 0 else elem_chain[pairs[k, 1]]
+            ent[m] = k
+            m += 1
+        for q in range(1, m):
             ke = key[q]
             en = ent[q]
             r = q - 1
-            while r >= lo and key[r] > ke:
+            while r >= 0 and key[r] > ke:
                 key[r + 1] = key[r]
                 ent[r + 1] = ent[r]
                 r -= 1
             key[r + 1] = ke
             ent[r + 1] = en
-        for q in range(lo, hi):
-            if q > lo and key[q] != key[q - 1]:
+        for q in range(m):
+            if q > 0 and key[q] != key[q - 1]:
                 n_grp += 1
-            ids[ent[q]] = n_grp
-        if hi > lo:
+            if ent[q] >= n_p:
+                grp_b[ent[q] - n_p] = n_grp
+            else:
+                grp_a[ent[q]] = n_grp
+        if m > 0:
             n_grp += 1
     return n_grp
 
 
 @njit(cache=True)
-def _groups_offset(q_lo, q_hi, ent, ids, offset):
-    """Add ``offset`` to the group ids of the entries ``q_lo <= q < q_hi``."""
-    if offset != 0:
-        for q in range(q_lo, q_hi):
-            ids[ent[q]] += offset
+def _groups_offset(e_lo, e_hi, a_start, a_list, b_start, b_list, grp_a, grp_b, offset):
+    """Add ``offset`` to the group ids of the pair ends of elements ``e_lo <= e < e_hi``."""
+    if offset != 0 and e_hi > e_lo:
+        for q in range(a_start[e_lo], a_start[e_hi]):
+            grp_a[a_list[q]] += offset
+        for q in range(b_start[e_lo], b_start[e_hi]):
+            grp_b[b_list[q]] += offset
 
 
 @njit(cache=True)
@@ -878,46 +889,64 @@ def _pair_groups_parts(pairs, elem_chain, parts, parallel):
     """:func:`_pair_groups` with the elements cut into ``parts`` (ranges), over threads if ``parallel``."""
     n_p = pairs.shape[0]
     n_el = parts[-1]
-    n_end = np.zeros(n_el, np.int64)
-    fill = np.zeros(n_el, np.int64)
-    ent = np.empty(2 * n_p, np.int64)
-    key = np.empty(2 * n_p, np.int64)
-    ids = np.empty(2 * n_p, np.int64)
-    cnt = np.zeros(parts.shape[0], np.int64)  # entries, then groups per part (and the total last)
-    if parallel:
-        _groups_par(pairs, elem_chain, parts, n_end, fill, ent, key, ids, cnt)
+    for k in range(n_p):
+        n_el = max(n_el, pairs[k, 0] + 1, pairs[k, 1] + 1)
+    in_order = True  # sorted on the first element (a rebuilt list): side a needs no sort
+    for k in range(1, n_p):
+        if pairs[k, 0] < pairs[k - 1, 0]:
+            in_order = False
+            break
+    if in_order:
+        a_start = np.zeros(n_el + 1, np.int64)
+        for k in range(n_p):
+            a_start[pairs[k, 0] + 1] += 1
+        for e in range(n_el):
+            a_start[e + 1] += a_start[e]
+        a_list = np.arange(n_p)
+        a_key = np.empty(0, np.int64)
     else:
-        _groups_ser(pairs, elem_chain, parts, n_end, fill, ent, key, ids, cnt)
-    return ids[:n_p].copy(), ids[n_p:].copy(), cnt[-1]
+        a_start, a_list, a_key = _csr_by(pairs, 0, n_el, elem_chain)
+    b_start, b_list, b_key = _csr_by(pairs, 1, n_el, elem_chain)
+    max_deg = 1
+    for e in range(n_el):
+        max_deg = max(max_deg, a_start[e + 1] - a_start[e] + b_start[e + 1] - b_start[e])
+    grp_a = np.empty(n_p, np.int64)
+    grp_b = np.empty(n_p, np.int64)
+    pp = parts.copy()
+    pp[-1] = n_el
+    cnt = np.zeros(pp.shape[0], np.int64)  # groups per part (the total last)
+    if parallel:
+        _groups_par(pairs, elem_chain, pp, a_start, a_list, a_key, b_start, b_list, b_key, max_deg, grp_a, grp_b,
+                    cnt)
+    else:
+        _groups_ser(pairs, elem_chain, pp, a_start, a_list, a_key, b_start, b_list, b_key, max_deg, grp_a, grp_b,
+                    cnt)
+    return grp_a, grp_b, cnt[-1]
 
 
 @njit(cache=True)
-def _groups_ser(pairs, elem_chain, parts, n_end, fill, ent, key, ids, cnt):
-    """The three phases of :func:`_pair_groups_parts`, serial; ``cnt[-1]`` receives the number of groups."""
+def _groups_ser(pairs, elem_chain, parts, a_start, a_list, a_key, b_start, b_list, b_key, max_deg, grp_a, grp_b, cnt):
+    """The parts of :func:`_pair_groups_parts` in turn; ``cnt[-1]`` receives the number of groups."""
     n_t = parts.shape[0] - 1
     for t in range(n_t):
-        cnt[t] = _groups_count_part(parts[t], parts[t + 1], pairs, n_end)
-    p0 = _exclusive_sum(cnt)
-    for t in range(n_t):
-        cnt[t] = _groups_place_part(parts[t], parts[t + 1], p0[t], pairs, elem_chain, n_end, fill, ent, key, ids)
+        cnt[t] = _groups_part(parts[t], parts[t + 1], pairs, elem_chain, a_start, a_list, a_key, b_start, b_list,
+                              b_key, max_deg, grp_a, grp_b)
     g0 = _exclusive_sum(cnt)
     for t in range(n_t):
-        _groups_offset(p0[t], p0[t + 1], ent, ids, g0[t])
+        _groups_offset(parts[t], parts[t + 1], a_start, a_list, b_start, b_list, grp_a, grp_b, g0[t])
     cnt[-1] = g0[-1]
 
 
 @njit(cache=True, parallel=True)
-def _groups_par(pairs, elem_chain, parts, n_end, fill, ent, key, ids, cnt):
+def _groups_par(pairs, elem_chain, parts, a_start, a_list, a_key, b_start, b_list, b_key, max_deg, grp_a, grp_b, cnt):
     """:func:`_groups_ser` over numba threads, one part each."""
     n_t = parts.shape[0] - 1
     for t in prange(n_t):
-        cnt[t] = _groups_count_part(parts[t], parts[t + 1], pairs, n_end)
-    p0 = _exclusive_sum(cnt)
-    for t in prange(n_t):
-        cnt[t] = _groups_place_part(parts[t], parts[t + 1], p0[t], pairs, elem_chain, n_end, fill, ent, key, ids)
+        cnt[t] = _groups_part(parts[t], parts[t + 1], pairs, elem_chain, a_start, a_list, a_key, b_start, b_list,
+                              b_key, max_deg, grp_a, grp_b)
     g0 = _exclusive_sum(cnt)
     for t in prange(n_t):
-        _groups_offset(p0[t], p0[t + 1], ent, ids, g0[t])
+        _groups_offset(parts[t], parts[t + 1], a_start, a_list, b_start, b_list, grp_a, grp_b, g0[t])
     cnt[-1] = g0[-1]
 
 
@@ -938,16 +967,21 @@ def _pair_groups(pairs, elem_chain, n_chain):
 
     Returns ``(grp_a, grp_b, n_grp)``; ``grp_a[k]`` is the group of element ``pairs[k, 0]``
     with the chain of ``pairs[k, 1]``, ``grp_b[k]`` the reverse. Ids ascend with
-    ``(element, partner chain)``. O(P): the pair ends are counting-sorted by element and each
-    element's few entries insertion-sorted by partner chain (serial; :func:`_pair_groups_parts`
-    cuts the elements into ranges, over threads: the same ids).
+    ``(element, partner chain)``. O(P): the pairs are grouped by each end's element (counting
+    sorts; none for the first end of a sorted list) and each element's few ends insertion-sorted
+    by partner chain (serial; :func:`_pair_groups_parts` cuts the elements into ranges, over
+    threads: the same ids). Ring-spun yarn at 15 mm (2.3 M pairs): ~90 -> ~72 ms against one
+    counting sort of all 2 P ends (3 mm: 1.05-1.1x).
     """
-    n_el = 0
-    for k in range(pairs.shape[0]):
-        n_el = max(n_el, pairs[k, 0] + 1, pairs[k, 1] + 1)
     parts = np.zeros(2, np.int64)
-    parts[1] = n_el
     return _pair_groups_parts(pairs, elem_chain, parts, False)
+
+
+@njit(cache=True)
+def _side_weights(pairs, elem_chain, weight, out):
+    """``out[k] = weight[chain of pairs[k, 0], chain of pairs[k, 1]]`` (the groups' side weights)."""
+    for k in range(pairs.shape[0]):
+        out[k] = weight[elem_chain[pairs[k, 0]], elem_chain[pairs[k, 1]]]
 
 
 @njit(cache=True)
