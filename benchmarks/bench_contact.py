@@ -15,6 +15,18 @@ Prints tables:
      and cut after pass 1 and after pass 2 (copies of its source ending there), with OpenMP's
      default (spinning) and passive waiting.
 
+Measured 2026-12-15 (old = a449530 exported with ``git archive``, new = branch cperf; the lead's solver
+process(es) running alongside, so one core at most was free):
+  R, 08:30 (load 2.8-3.3): serial rebuild 111.7 -> 98.9 ms at 3 mm (57,537 elements), 572 -> 514 ms
+  at 15 mm (288,123 elements): 1.11-1.13x; the threaded rebuild 136 / 570 ms (no free core: our
+  two threads shared one, CPU = wall). With a free core (07:58, load 1.3; commit 6d16800 of this
+  branch against a449530, compared in one process) the threaded rebuild took 57.5 ms at 3 mm and
+  300 ms at 15 mm against 110 / 560 ms before: 1.9x. Same list and gaps, bit for bit, in every row.
+  P, 08:07 (load 2.1-2.7), 3 mm, pairing "groups": serial 7.6 (pass 1), 14.5 (passes 1+2), 17.9 ms
+  (whole); parallel with OpenMP's default waiting 7.0 / 18.1 / 24.6 ms, with OMP_WAIT_POLICY=passive
+  6.0 / 13.3 / 18.4 ms: pass 2 (the group minima) is serial and costs as much as pass 1, and the
+  default spinning of the idle thread takes the core from it when the machine is shared.
+
 Run:  /work/venv/bin/python benchmarks/bench_contact.py [--quick] [--tables ABC]
       nice /work/venv/bin/python benchmarks/bench_contact.py --tables R --lengths-mm 3,15 \
           --code-root /tmp/old --code-root .
