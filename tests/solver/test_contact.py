@@ -503,6 +503,9 @@ def test_pair_groups_number_by_element_and_partner_chain():
         for par in (False, True):
             ga2, gb2, n2 = K._pair_groups_parts(pairs, a["chain"], np.array(parts, np.int64), par)
             assert n2 == n_grp and np.array_equal(ga2, ga) and np.array_equal(gb2, gb)
+    perm = np.random.default_rng(0).permutation(len(pairs))  # a list out of order: the same ids per pair
+    ga3, gb3, n3 = K._pair_groups(np.ascontiguousarray(pairs[perm]), a["chain"], n_chain)
+    assert n3 == n_grp and np.array_equal(ga3, ga[perm]) and np.array_equal(gb3, gb[perm])
     pairs2, gaps = K._build_pairs_gaps(x, a["elements"], a["radius"], 5e-6, a["fibre"], a["s_lo"], a["s_hi"], 2.0)
     g = np.zeros(len(pairs))
     K._pair_gaps(x, a["elements"], a["radius"], pairs, g)
