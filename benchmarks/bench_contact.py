@@ -26,6 +26,11 @@ process(es) running alongside, so one core at most was free):
   (whole); parallel with OpenMP's default waiting 7.0 / 18.1 / 24.6 ms, with OMP_WAIT_POLICY=passive
   6.0 / 13.3 / 18.4 ms: pass 2 (the group minima) is serial and costs as much as pass 1, and the
   default spinning of the idle thread takes the core from it when the machine is shared.
+  P, 08:48 (load 1.1-1.2, both cores free): serial 7.7 / 15.0 / 19.6 ms, parallel 3.5 / 10.0 / 12.8 ms
+  (default waiting; passive 3.2 / 9.7 / 12.7 ms): 1.5x for the whole kernel, 2.2x for pass 1.
+  R, 08:49 (load 1.0-1.2 at 3 mm): old 112.1, new serial 99.7, new parallel 59.0 ms (1.9x old);
+  15 mm (load back at 1.9-2.2): old 598 / 586, new serial 614 / 544, parallel 615 / 607 ms in two
+  runs: the serial gain at 15 mm is 0.97-1.12x from run to run on the shared machine.
 
 Run:  /work/venv/bin/python benchmarks/bench_contact.py [--quick] [--tables ABC]
       nice /work/venv/bin/python benchmarks/bench_contact.py --tables R --lengths-mm 3,15 \

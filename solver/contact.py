@@ -321,17 +321,19 @@ class BeamContact:
         their single minimum would hop between them. Scenes (tracked yarns, bundles) use
         ``"groups"``; the capstan-fibre verification case runs both.
     parallel : bool, optional
-        Run the pair kernel on numba threads (same results). Default: serial. On 2 idle
-        cores a 3 mm ring-spun yarn (57,537 elements) took 27.6 ms CPU (about 21 ms wall) per
-        step of pair forces in parallel against 18.4 ms serial: with ``pairing="groups"`` the
-        group minima (pass 2) stay serial and cost as much as the closest points (7 of 18 ms),
-        and OpenMP's spinning threads take the core from that serial part whenever another
-        process runs (``benchmarks/bench_contact.py --tables P``).
+        Run the pair kernel on numba threads (same results). Default: serial. 3 mm ring-spun
+        yarn (57,537 elements, 468,639 pairs, ``pairing="groups"``; ``benchmarks/bench_contact.py
+        --tables P``): with both cores free 12.8 ms wall against 19.6 ms serial (pass 1 alone 3.5
+        against 7.7 ms; the group minima of pass 2, ~7 ms, stay serial); with another process on
+        the machine 24.6 against 17.9 ms, as OpenMP's spinning idle thread takes the core from
+        the serial part (18.4 ms with ``OMP_WAIT_POLICY=passive``). (An earlier note measured
+        27.6 ms CPU / ~21 ms wall against 18.4 ms serial on "2 idle cores".)
     parallel_rebuild : bool, optional
         Run the pair-list rebuild on numba threads (the same list, bit for bit), from
-        ``PARALLEL_REBUILD_MIN_ELEMENTS`` elements. Default: as ``parallel``. With two free
-        cores 1.9x faster at 3 and 15 mm (ring-spun yarn); when another process keeps one core
-        busy it is 5-30 % slower than serial (``benchmarks/bench_contact.py --tables R``).
+        ``PARALLEL_REBUILD_MIN_ELEMENTS`` elements. Default: as ``parallel``. With both cores
+        free the kernel is 1.7x faster than serial at 3 mm (59 against 100 ms) and was 1.7x at
+        15 mm (300 against 519 ms, an earlier version of the branch); when another process keeps a
+        core busy it is 0-20 % slower (``benchmarks/bench_contact.py --tables R``).
     name : str, default "contact"
 
     Attributes

@@ -355,9 +355,10 @@ class ContactConfig:
         a continuous contact potential for kinked tracked fibres) or ``"nodes"`` (node rules).
     threads : {"serial", "rebuild", "parallel"}
         Numba threads for contact: none (default), the pair-list rebuild only (the same list;
-        1.9x faster with two free cores, slower when another process keeps a core busy), or
-        the rebuild and the pair forces (``BeamContact(parallel=..., parallel_rebuild=...)``).
-        Independent of ``[solver] threads`` (the beams).
+        1.7-1.9x faster with two free cores, slower when another process keeps a core busy), or
+        the rebuild and the pair forces (the same forces; 1.5x with two free cores)
+        (``BeamContact(parallel=..., parallel_rebuild=...)``). Independent of ``[solver]
+        threads`` (the beams).
     """
 
     friction: float = 0.3
