@@ -76,6 +76,9 @@ logger = logging.getLogger(__name__)
 _OVERCLOSURE_MODES = ("report", "keep", "ramp")
 #: default soft-minimum width of a group, as a fraction of the mean contact radius (BeamContact smoothing_m)
 _SMOOTHING_RADII = 0.01
+#: element count from which ``parallel=True`` also runs the pair-list rebuild over threads
+#: (below it the threads' start-up outweighs the search; same list either way)
+PARALLEL_REBUILD_MIN_ELEMENTS = 2_000
 
 
 def _input_error(msg: str) -> Exception:
@@ -334,10 +337,19 @@ class BeamContact:
         starts to penetrate (its share then is at most ``e^-1 kn w``); deeper than a few w it
         is the hard minimum minus at most ``w log n`` for n equal pairs.
     parallel : bool, optional
-        Run the pair kernel on numba threads (same results). Default: serial. On 2 idle
-        cores a 3 mm ring-spun yarn (57,537 elements) took 27.6 ms CPU (about 21 ms wall) per
-        step of pair forces in parallel against 18.4 ms serial: the pair loop is bound by
-        memory traffic and the per-thread scatter, so threads do not pay here.
+        Run the pair kernel on numba threads (same results). Default: serial. 3 mm ring-spun
+        yarn (57,537 elements, 468,639 pairs, ``pairing="groups"``; ``benchmarks/bench_contact.py
+        --tables P``): with both cores free 12.8 ms wall against 19.6 ms serial (pass 1 alone 3.5
+        against 7.7 ms; the group minima of pass 2, ~7 ms, stay serial); with another process on
+        the machine 24.6 against 17.9 ms, as OpenMP's spinning idle thread takes the core from
+        the serial part (18.4 ms with ``OMP_WAIT_POLICY=passive``). (An earlier note measured
+        27.6 ms CPU / ~21 ms wall against 18.4 ms serial on "2 idle cores".)
+    parallel_rebuild : bool, optional
+        Run the pair-list rebuild on numba threads (the same list, bit for bit), from
+        ``PARALLEL_REBUILD_MIN_ELEMENTS`` elements. Default: as ``parallel``. With both cores
+        free the kernel is 1.7x faster than serial at 3 mm (59 against 100 ms) and was 1.7x at
+        15 mm (300 against 519 ms, an earlier version of the branch); when another process keeps a
+        core busy it is 0-20 % slower (``benchmarks/bench_contact.py --tables R``).
     name : str, default "contact"
 
     Attributes
@@ -371,7 +383,8 @@ class BeamContact:
                  damping_ratio: float = 0.1, exclusion_radii: float = 2.0,
                  overclosure: str = "report", overclosure_ramp_s: float | None = None,
                  contact_radius: str = "fibre", pairing: str = "nodes", smoothing_m: float | None = None,
-                 parallel: bool | None = None, name: str = "contact") -> None:
+                 parallel: bool | None = None, parallel_rebuild: bool | None = None,
+                 name: str = "contact") -> None:
         self.friction = _positive("friction", friction, allow_zero=True)
         self.friction_static = (self.friction if friction_static is None
                                 else _positive("friction_static", friction_static, allow_zero=True))
@@ -399,6 +412,7 @@ class BeamContact:
         self.pairing = pairing
         self._groups = pairing == "groups"
         self.parallel = None if parallel is None else bool(parallel)
+        self.parallel_rebuild = None if parallel_rebuild is None else bool(parallel_rebuild)
         self.name = str(name)
         self._prepared = False
 
@@ -408,6 +422,8 @@ class BeamContact:
         a = system_arrays(system)
         self._el = a["elements"]
         self._par = bool(self.parallel)  # None: serial (see the class docstring)
+        par_rb = self._par if self.parallel_rebuild is None else self.parallel_rebuild
+        self._par_rebuild = par_rb and self._el.shape[0] >= PARALLEL_REBUILD_MIN_ELEMENTS
         self._r = contact_radii(a["radius"], a["chain"], self.contact_radius)
         self._fibre = a["fibre"]
         self._s_lo = a["s_lo"]
@@ -670,10 +686,20 @@ class BeamContact:
         """(P, 2) int64 candidate element pairs of the current Verlet list (read-only copy)."""
         return self._pairs.copy()
 
-    def _alloc(self, p: int) -> None:
+    def _alloc(self, p: int, history_fill: bool = True) -> None:
+        """Pair arrays for ``p`` pairs (pooled), the groups of ``self._pairs``; ``history_fill=False``
+        leaves the friction history (``ut``, ``slip``, ``off``) unset for the caller to fill."""
         if self._groups:
-            self._grp_a, self._grp_b, self._n_grp = _k._pair_groups(self._pairs, self._chain, self._n_chain)
-            self._sw_a = self._side_weight[self._chain[self._pairs[:, 0]], self._chain[self._pairs[:, 1]]]
+            if self._par_rebuild:  # element ranges over threads (the same ids)
+                import numba
+
+                nt = numba.get_num_threads()
+                parts = (np.arange(nt + 1, dtype=np.int64) * self._el.shape[0]) // nt
+                self._grp_a, self._grp_b, self._n_grp = _k._pair_groups_parts(self._pairs, self._chain, parts, True)
+            else:
+                self._grp_a, self._grp_b, self._n_grp = _k._pair_groups(self._pairs, self._chain, self._n_chain)
+            self._sw_a = np.empty(p)
+            _k._side_weights(self._pairs, self._chain, self._side_weight, self._sw_a)
             self._sw_b = 1.0 - self._sw_a
         else:  # the node rules never read the groups
             self._grp_a = self._grp_b = np.zeros(p, np.int64)
@@ -683,9 +709,9 @@ class BeamContact:
         # history alternates between two pools (the rebuild transfers from the old one)
         self._flip = 1 - getattr(self, "_flip", 0)
         h = str(self._flip)
-        self._ut = self._pooled("ut" + h, (p, 3), np.float64, 0.0)
-        self._slip = self._pooled("slip" + h, (p,), np.bool_, False)
-        self._off = self._pooled("off" + h, (p,), np.float64, 0.0)
+        self._ut = self._pooled("ut" + h, (p, 3), np.float64, 0.0 if history_fill else None)
+        self._slip = self._pooled("slip" + h, (p,), np.bool_, False if history_fill else None)
+        self._off = self._pooled("off" + h, (p,), np.float64, 0.0 if history_fill else None)
         self._p_fn = self._pooled("p_fn", (p,), np.float64, 0.0)
         self._p_ft = self._pooled("p_ft", (p, 3), np.float64, 0.0)
         self._p_n = self._pooled("p_n", (p, 3), np.float64, 0.0)
@@ -713,11 +739,19 @@ class BeamContact:
         return a
 
     def _rebuild(self, x: np.ndarray) -> None:
-        new, g_ref = _k._build_pairs_gaps(x, self._el, self._r, self._skin, self._fibre, self._s_lo,
-                                          self._s_hi, self.exclusion_radii)
+        if self._par_rebuild:  # the same list as the serial search
+            import numba
+
+            nt = numba.get_num_threads()
+            with numba.parallel_chunksize(1):  # chunks to whichever thread is free (a shared machine)
+                new, g_ref = _k._build_pairs_gaps(x, self._el, self._r, self._skin, self._fibre, self._s_lo,
+                                                  self._s_hi, self.exclusion_radii, 2, 8 * nt, True, 12, nt)
+        else:
+            new, g_ref = _k._build_pairs_gaps(x, self._el, self._r, self._skin, self._fibre, self._s_lo,
+                                              self._s_hi, self.exclusion_radii)
         old, ut, slip, off = self._pairs, self._ut, self._slip, self._off
         self._pairs = new
-        self._alloc(new.shape[0])
+        self._alloc(new.shape[0], history_fill=False)  # (the transfer writes every pair's history)
         _k._transfer_history(old, new, max(self._el.shape[0], 1), ut, slip, off, self._ut, self._slip, self._off)
         self._x_ref[:] = x
         self._set_reference()

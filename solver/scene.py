@@ -358,6 +358,12 @@ class ContactConfig:
         and one partner fibre, which shares a line contact smoothly among its near-equal pairs
         (``smoothing_m`` of :class:`solver.BeamContact`). Default (none): 1 % of the mean fibre
         radius; 0: the hard minimum (the energy balance of dense, dynamic yarns then drifts).
+    threads : {"serial", "rebuild", "parallel"}
+        Numba threads for contact: none (default), the pair-list rebuild only (the same list;
+        1.7-1.9x faster with two free cores, slower when another process keeps a core busy), or
+        the rebuild and the pair forces (the same forces; 1.5x with two free cores)
+        (``BeamContact(parallel=..., parallel_rebuild=...)``). Independent of ``[solver]
+        threads`` (the beams).
     """
 
     friction: float = 0.3
@@ -366,6 +372,7 @@ class ContactConfig:
     skin_um: float | None = None
     pairing: str = "groups"
     smoothing_um: float | None = None
+    threads: str = "serial"
 
     def __post_init__(self) -> None:
         _num("contact", "skin_um", self.skin_um, lo=0, lo_open=True, unit="μm", allow_none=True)
@@ -374,6 +381,7 @@ class ContactConfig:
         _num("contact", "penalty_scale", self.penalty_scale, lo=0, lo_open=True)
         _choice("contact", "overclosure", self.overclosure, ("keep", "report", "ramp"))
         _choice("contact", "pairing", self.pairing, ("groups", "nodes"))
+        _choice("contact", "threads", self.threads, ("serial", "rebuild", "parallel"))
 
 
 @dataclass(frozen=True)

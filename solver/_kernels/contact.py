@@ -5,12 +5,8 @@ preallocated arrays; :mod:`solver.contact` owns validation and state.
 
 Cost
 ----
-* ``_build_pairs_gaps`` — spatial hashing of inflated segment bounding boxes into a
-  grid (cells half the largest inflated box extent per axis), a counting sort by cell, a
-  5 x 5 x 5-cell search and a counting sort of the pairs: O(E + P + cells), never
-  all-pairs, no comparison sort; returns the gaps too (the skip bounds). Run only when
-  the relative skin test fails (Verlet list; :func:`_affine_skin_test`). The search loop
-  writes into fixed arrays (growing an array inside it made the kernel ~2x slower).
+* ``_build_pairs_gaps`` — the broad phase (Verlet list with the gaps, the skip bounds), in
+  :mod:`solver._kernels.contact_broad`: spatial hashing, O(E + P + cells), serial or over threads.
 * ``_pair_groups`` — O(P) counting sort of pair ends by element.
 * ``_pair_forces`` — O(P) in candidate pairs, serial (``_pair_forces_par``: the same body
   over numba threads, same results; slower than serial on the shared, oversubscribed
@@ -41,6 +37,8 @@ from numba import njit, prange  # noqa: F401  (prange: serial range in non-paral
 from ct2fibre._shared._segment_kernels import PARALLEL_SIN2 as _PARALLEL_SIN2
 from ct2fibre._shared._segment_kernels import segment_closest_params as _closest_params
 from ct2fibre._shared._segment_kernels import segment_pair_distance as _segment_pair_distance
+
+from .contact_broad import _build_pairs, _build_pairs_gaps  # noqa: F401  (the broad phase, re-exported)
 
 
 @njit(cache=True)
@@ -372,202 +370,6 @@ def _pair_gaps(x, elements, radius, pairs, out_gap):
 
 
 @njit(cache=True)
-def _scan_cells(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor, reach, dims, keys,
-                start, order, slo, shi, pa, pb, pg):
-    """The pair search of :func:`_build_pairs_gaps` over the sorted cells: pairs (pa, pb), gaps pg.
-
-    Returns the number of pairs, or -1 if they do not fit in the output arrays.
-    """
-    n_el = elements.shape[0]
-    cap = pa.shape[0]
-    n_p = 0
-    par_tol = np.sqrt(_PARALLEL_SIN2)
-    for ii in range(n_el):
-        i = order[ii]
-        k0 = keys[i]
-        c0 = k0 % dims[0]
-        c1 = (k0 // dims[0]) % dims[1]
-        c2 = k0 // (dims[0] * dims[1])
-        for dz in range(-reach, reach + 1):
-            for dy in range(-reach, reach + 1):
-                kb = (c1 + dy) * dims[0] + (c2 + dz) * dims[0] * dims[1] + c0
-                # the cells c0 - reach .. c0 + reach of this row are contiguous in the table
-                q = max(start[kb - reach], ii + 1)  # each unordered pair once: partner later in order
-                q_end = start[kb + reach + 1]
-                while q < q_end:
-                    if (slo[ii, 0] > shi[q, 0] or slo[q, 0] > shi[ii, 0] or slo[ii, 1] > shi[q, 1]
-                            or slo[q, 1] > shi[ii, 1] or slo[ii, 2] > shi[q, 2] or slo[q, 2] > shi[ii, 2]):
-                        q += 1
-                        continue
-                    j = order[q]
-                    q += 1
-                    a = min(i, j)
-                    b = max(i, j)
-                    # (inline, no helpers taking arrays per candidate: see _pair_forces)
-                    a0 = elements[a, 0]
-                    a1 = elements[a, 1]
-                    b0 = elements[b, 0]
-                    b1 = elements[b, 1]
-                    if a0 == b0 or a0 == b1 or a1 == b0 or a1 == b1:
-                        continue  # sharing a node (as _excluded)
-                    if elem_fibre[a] == elem_fibre[b] and (
-                            max(elem_s_lo[a], elem_s_lo[b]) - min(elem_s_hi[a], elem_s_hi[b])
-                            < exclusion_factor * (radius[a] + radius[b])):
-                        continue  # close along one fibre (as _excluded)
-                    sa, tb = _closest_params(x[a0, 0], x[a0, 1], x[a0, 2], x[a1, 0], x[a1, 1], x[a1, 2],
-                                             x[b0, 0], x[b0, 1], x[b0, 2], x[b1, 0], x[b1, 1], x[b1, 2])
-                    ex = (x[a0, 0] + sa * (x[a1, 0] - x[a0, 0])) - (x[b0, 0] + tb * (x[b1, 0] - x[b0, 0]))
-                    ey = (x[a0, 1] + sa * (x[a1, 1] - x[a0, 1])) - (x[b0, 1] + tb * (x[b1, 1] - x[b0, 1]))
-                    ez = (x[a0, 2] + sa * (x[a1, 2] - x[a0, 2])) - (x[b0, 2] + tb * (x[b1, 2] - x[b0, 2]))
-                    g = np.sqrt(ex * ex + ey * ey + ez * ez) - radius[a] - radius[b]
-                    if g > skin:
-                        continue  # surfaces farther apart than the skin (as _surface_distance)
-                    # nearly parallel: a lower bound (as _pair_gaps)
-                    aa = 0.0
-                    ee = 0.0
-                    bb = 0.0
-                    for d in range(3):
-                        u = x[a1, d] - x[a0, d]
-                        w = x[b1, d] - x[b0, d]
-                        aa += u * u
-                        ee += w * w
-                        bb += u * w
-                    if aa * ee - bb * bb <= _PARALLEL_SIN2 * aa * ee:
-                        g -= par_tol * (np.sqrt(aa) + np.sqrt(ee))
-                    if n_p == cap:
-                        return -1  # full (no array reassignment in this loop: it slowed it ~2x)
-                    pa[n_p] = a
-                    pb[n_p] = b
-                    pg[n_p] = g
-                    n_p += 1
-    return n_p
-
-
-@njit(cache=True)
-def _build_pairs_gaps(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor, reach=2):
-    """Candidate segment pairs whose surfaces are at most ``skin`` apart (Verlet list), with gaps.
-
-    Spatial hashing: boxes inflated by ``radius + skin / 2`` are binned by their centres into a
-    grid of cells half the largest box extent along each axis (boxes that overlap have centres at
-    most that extent apart: at most 2 cells), counting-sorted by cell (a dense table of cell
-    starts, no comparison sort; the cells are enlarged if the table would exceed ~8 entries per
-    element); each element looks at the 5 x 5 x 5 cells around its own, keeps pairs whose boxes
-    overlap, that are not excluded and whose exact surface distance is at most ``skin``. Half
-    cells test ~40 % fewer boxes than cells of the full extent with 27 neighbours. The pairs are
-    put in order by a counting sort on the first element and an insertion sort of each element's
-    few partners. No contact can be missed while the skin test of :func:`_affine_skin_test`
-    holds. Cost O(E + P + cells).
-
-    Returns
-    -------
-    pairs : (P, 2) int64, rows (i, j) with i < j, sorted lexicographically.
-    gaps : (P,) float64 lower bounds of the surface gaps now [m], as :func:`_pair_gaps`.
-    """
-    n_el = elements.shape[0]
-    if n_el == 0:
-        return np.empty((0, 2), np.int64), np.empty(0)
-    lo = np.empty((n_el, 3))
-    hi = np.empty((n_el, 3))
-    h = np.zeros(3)  # the largest box extent per axis (fibres: long cells along them)
-    for e in range(n_el):
-        a0 = elements[e, 0]
-        a1 = elements[e, 1]
-        inf = radius[e] + 0.5 * skin
-        for d in range(3):
-            l = min(x[a0, d], x[a1, d]) - inf
-            u = max(x[a0, d], x[a1, d]) + inf
-            lo[e, d] = l
-            hi[e, d] = u
-            if u - l > h[d]:
-                h[d] = u - l
-    gmin = np.full(3, np.inf)
-    gmax = np.full(3, -np.inf)
-    for e in range(n_el):
-        for d in range(3):
-            c = 0.5 * (lo[e, d] + hi[e, d])
-            gmin[d] = min(gmin[d], c)
-            gmax[d] = max(gmax[d], c)
-    cs = np.empty(3)
-    for d in range(3):
-        cs[d] = h[d] / reach * (1.0 + 1e-9)  # (round-off: centres h apart stay within reach cells)
-    dims = np.empty(3, np.int64)
-    while True:
-        n_cells = 1
-        for d in range(3):
-            dims[d] = np.int64((gmax[d] - gmin[d]) / cs[d]) + 2 * reach + 1
-            n_cells *= dims[d]
-        if n_cells <= 8 * n_el + 4096:
-            break
-        for d in range(3):  # a sparse, spread-out model: larger cells (still correct)
-            cs[d] *= 1.5
-    keys = np.empty(n_el, np.int64)
-    start = np.zeros(n_cells + 1, np.int64)
-    for e in range(n_el):
-        c0 = np.int64((0.5 * (lo[e, 0] + hi[e, 0]) - gmin[0]) / cs[0]) + reach
-        c1 = np.int64((0.5 * (lo[e, 1] + hi[e, 1]) - gmin[1]) / cs[1]) + reach
-        c2 = np.int64((0.5 * (lo[e, 2] + hi[e, 2]) - gmin[2]) / cs[2]) + reach
-        k = c0 + dims[0] * (c1 + dims[1] * c2)
-        keys[e] = k
-        start[k + 1] += 1
-    for k in range(n_cells):
-        start[k + 1] += start[k]
-    fill = start[:-1].copy()
-    order = np.empty(n_el, np.int64)
-    for e in range(n_el):  # counting sort by cell; element order within a cell
-        order[fill[keys[e]]] = e
-        fill[keys[e]] += 1
-    slo = np.empty((n_el, 3))  # boxes in sorted order: contiguous reads in the inner loop
-    shi = np.empty((n_el, 3))
-    for ii in range(n_el):
-        for d in range(3):
-            slo[ii, d] = lo[order[ii], d]
-            shi[ii, d] = hi[order[ii], d]
-    cap = 12 * n_el + 16  # (touching bundles: P ~ 8 E)
-    while True:  # (a too small output restarts the scan with twice the room: rare)
-        pa = np.empty(cap, np.int64)
-        pb = np.empty(cap, np.int64)
-        pg = np.empty(cap)
-        n_p = _scan_cells(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor,
-                          reach, dims, keys, start, order, slo, shi, pa, pb, pg)
-        if n_p >= 0:
-            break
-        cap *= 2
-    # lexicographic order: counting sort on the first element, insertion sort of its partners
-    first = np.zeros(n_el + 1, np.int64)
-    for k in range(n_p):
-        first[pa[k] + 1] += 1
-    for e in range(n_el):
-        first[e + 1] += first[e]
-    pos = first[:-1].copy()
-    res = np.empty((n_p, 2), np.int64)
-    gaps = np.empty(n_p)
-    for k in range(n_p):
-        p = pos[pa[k]]
-        pos[pa[k]] += 1
-        res[p, 0] = pa[k]
-        res[p, 1] = pb[k]
-        gaps[p] = pg[k]
-    for e in range(n_el):
-        for p in range(first[e] + 1, first[e + 1]):
-            bj = res[p, 1]
-            gj = gaps[p]
-            q = p - 1
-            while q >= first[e] and res[q, 1] > bj:
-                res[q + 1, 1] = res[q, 1]
-                gaps[q + 1] = gaps[q]
-                q -= 1
-            res[q + 1, 1] = bj
-            gaps[q + 1] = gj
-    return res, gaps
-
-
-@njit(cache=True)
-def _build_pairs(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor):
-    """The pairs of :func:`_build_pairs_gaps` alone: (P, 2) int64, sorted lexicographically."""
-    return _build_pairs_gaps(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor)[0]
-
-
-@njit(cache=True)
 def _brute_force_pairs(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor):
     """All-pairs reference for ``_build_pairs`` (tests only): same box and distance criteria."""
     n_el = elements.shape[0]
@@ -621,7 +423,7 @@ def _transfer_history(old_pairs, new_pairs, n_el, old_ut, old_slip, old_off, new
             new_off[k] = 0.0
 
 
-_SM_CUT = 12.0  # soft group minimum: pairs with shares below exp(-12) of the deepest pair's drop out
+_SM_CUT = 6.0  # soft group minimum: pairs with shares below exp(-6) of the deepest pair's drop out (12: the same energy balance, 1.2x the pair cost)
 _LB_TOL = 1e-9  # a gap lower bound must exceed this fraction of r_i + r_j to skip a pair (round-off)
 
 
@@ -1084,56 +886,181 @@ _pair_forces_par = njit(cache=True, parallel=True)(_renamed_copy(_pair_forces.py
 
 
 @njit(cache=True)
+def _csr_by(pairs, side, n_el, elem_chain):
+    """Pair indices grouped by element ``pairs[:, side]`` (counting sort, list order kept):
+    ``(start (n_el + 1,), list (P,), chain of the other end (P,))``."""
+    n_p = pairs.shape[0]
+    start = np.zeros(n_el + 1, np.int64)
+    for k in range(n_p):
+        start[pairs[k, side] + 1] += 1
+    for e in range(n_el):
+        start[e + 1] += start[e]
+    fill = start[:-1].copy()
+    lst = np.empty(n_p, np.int64)
+    key = np.empty(n_p, np.int64)
+    for k in range(n_p):
+        e = pairs[k, side]
+        lst[fill[e]] = k
+        key[fill[e]] = elem_chain[pairs[k, 1 - side]]
+        fill[e] += 1
+    return start, lst, key
+
+
+@njit(cache=True)
+def _groups_part(e_lo, e_hi, pairs, elem_chain, a_start, a_list, a_key, b_start, b_list, b_key, max_deg, grp_a,
+                 grp_b):
+    """Group ids, counted from 0, of the pair ends of elements ``e_lo <= e < e_hi`` into ``grp_a``
+    (ends on side a, ``pairs[k, 0] = e``) and ``grp_b``; returns the part's number of groups.
+
+    Each element's ends (from the two CSR lists ``a_*``, ``b_*``) are insertion-sorted by partner
+    chain (already in order where chains are numbered along the elements) and numbered by chain;
+    ``a_key``, ``b_key``: the partner chains of the lists (``a_key`` empty: read them).
+    """
+    n_p = pairs.shape[0]
+    key = np.empty(max_deg, np.int64)
+    ent = np.empty(max_deg, np.int64)
+    n_grp = 0
+    for e in range(e_lo, e_hi):
+        m = 0
+        for q in range(b_start[e], b_start[e + 1]):  # pairs (a, e): partner a
+            key[m] = b_key[q]
+            ent[m] = n_p + b_list[q]
+            m += 1
+        for q in range(a_start[e], a_start[e + 1]):  # pairs (e, b): partner b
+            k = a_list[q]
+            key[m] = a_key[q] if a_key.shape[0] > 0 else elem_chain[pairs[k, 1]]
+            ent[m] = k
+            m += 1
+        for q in range(1, m):
+            ke = key[q]
+            en = ent[q]
+            r = q - 1
+            while r >= 0 and key[r] > ke:
+                key[r + 1] = key[r]
+                ent[r + 1] = ent[r]
+                r -= 1
+            key[r + 1] = ke
+            ent[r + 1] = en
+        for q in range(m):
+            if q > 0 and key[q] != key[q - 1]:
+                n_grp += 1
+            if ent[q] >= n_p:
+                grp_b[ent[q] - n_p] = n_grp
+            else:
+                grp_a[ent[q]] = n_grp
+        if m > 0:
+            n_grp += 1
+    return n_grp
+
+
+@njit(cache=True)
+def _groups_offset(e_lo, e_hi, a_start, a_list, b_start, b_list, grp_a, grp_b, offset):
+    """Add ``offset`` to the group ids of the pair ends of elements ``e_lo <= e < e_hi``."""
+    if offset != 0 and e_hi > e_lo:
+        for q in range(a_start[e_lo], a_start[e_hi]):
+            grp_a[a_list[q]] += offset
+        for q in range(b_start[e_lo], b_start[e_hi]):
+            grp_b[b_list[q]] += offset
+
+
+@njit(cache=True)
+def _pair_groups_parts(pairs, elem_chain, parts, parallel):
+    """:func:`_pair_groups` with the elements cut into ``parts`` (ranges), over threads if ``parallel``."""
+    n_p = pairs.shape[0]
+    n_el = parts[-1]
+    for k in range(n_p):
+        n_el = max(n_el, pairs[k, 0] + 1, pairs[k, 1] + 1)
+    in_order = True  # sorted on the first element (a rebuilt list): side a needs no sort
+    for k in range(1, n_p):
+        if pairs[k, 0] < pairs[k - 1, 0]:
+            in_order = False
+            break
+    if in_order:
+        a_start = np.zeros(n_el + 1, np.int64)
+        for k in range(n_p):
+            a_start[pairs[k, 0] + 1] += 1
+        for e in range(n_el):
+            a_start[e + 1] += a_start[e]
+        a_list = np.arange(n_p)
+        a_key = np.empty(0, np.int64)
+    else:
+        a_start, a_list, a_key = _csr_by(pairs, 0, n_el, elem_chain)
+    b_start, b_list, b_key = _csr_by(pairs, 1, n_el, elem_chain)
+    max_deg = 1
+    for e in range(n_el):
+        max_deg = max(max_deg, a_start[e + 1] - a_start[e] + b_start[e + 1] - b_start[e])
+    grp_a = np.empty(n_p, np.int64)
+    grp_b = np.empty(n_p, np.int64)
+    pp = parts.copy()
+    pp[-1] = n_el
+    cnt = np.zeros(pp.shape[0], np.int64)  # groups per part (the total last)
+    if parallel:
+        _groups_par(pairs, elem_chain, pp, a_start, a_list, a_key, b_start, b_list, b_key, max_deg, grp_a, grp_b,
+                    cnt)
+    else:
+        _groups_ser(pairs, elem_chain, pp, a_start, a_list, a_key, b_start, b_list, b_key, max_deg, grp_a, grp_b,
+                    cnt)
+    return grp_a, grp_b, cnt[-1]
+
+
+@njit(cache=True)
+def _groups_ser(pairs, elem_chain, parts, a_start, a_list, a_key, b_start, b_list, b_key, max_deg, grp_a, grp_b, cnt):
+    """The parts of :func:`_pair_groups_parts` in turn; ``cnt[-1]`` receives the number of groups."""
+    n_t = parts.shape[0] - 1
+    for t in range(n_t):
+        cnt[t] = _groups_part(parts[t], parts[t + 1], pairs, elem_chain, a_start, a_list, a_key, b_start, b_list,
+                              b_key, max_deg, grp_a, grp_b)
+    g0 = _exclusive_sum(cnt)
+    for t in range(n_t):
+        _groups_offset(parts[t], parts[t + 1], a_start, a_list, b_start, b_list, grp_a, grp_b, g0[t])
+    cnt[-1] = g0[-1]
+
+
+@njit(cache=True, parallel=True)
+def _groups_par(pairs, elem_chain, parts, a_start, a_list, a_key, b_start, b_list, b_key, max_deg, grp_a, grp_b, cnt):
+    """:func:`_groups_ser` over numba threads, one part each."""
+    n_t = parts.shape[0] - 1
+    for t in prange(n_t):
+        cnt[t] = _groups_part(parts[t], parts[t + 1], pairs, elem_chain, a_start, a_list, a_key, b_start, b_list,
+                              b_key, max_deg, grp_a, grp_b)
+    g0 = _exclusive_sum(cnt)
+    for t in prange(n_t):
+        _groups_offset(parts[t], parts[t + 1], a_start, a_list, b_start, b_list, grp_a, grp_b, g0[t])
+    cnt[-1] = g0[-1]
+
+
+@njit(cache=True)
+def _exclusive_sum(a):
+    """Exclusive prefix sums of ``a`` (same length)."""
+    out = np.empty_like(a)
+    acc = 0
+    for t in range(a.shape[0]):
+        out[t] = acc
+        acc += a[t]
+    return out
+
+
+@njit(cache=True)
 def _pair_groups(pairs, elem_chain, n_chain):
     """Group ids of each pair seen from either element: one group per (element, partner chain).
 
     Returns ``(grp_a, grp_b, n_grp)``; ``grp_a[k]`` is the group of element ``pairs[k, 0]``
     with the chain of ``pairs[k, 1]``, ``grp_b[k]`` the reverse. Ids ascend with
-    ``(element, partner chain)``. O(P): the pair ends are counting-sorted by element and each
-    element's few entries insertion-sorted by partner chain.
+    ``(element, partner chain)``. O(P): the pairs are grouped by each end's element (counting
+    sorts; none for the first end of a sorted list) and each element's few ends insertion-sorted
+    by partner chain (serial; :func:`_pair_groups_parts` cuts the elements into ranges, over
+    threads: the same ids). Ring-spun yarn at 15 mm (2.3 M pairs): ~90 -> ~72 ms against one
+    counting sort of all 2 P ends (3 mm: 1.05-1.1x).
     """
-    n_p = pairs.shape[0]
-    n_el = 0
-    for k in range(n_p):
-        n_el = max(n_el, pairs[k, 0] + 1, pairs[k, 1] + 1)
-    first = np.zeros(n_el + 1, np.int64)
-    for k in range(n_p):
-        first[pairs[k, 0] + 1] += 1
-        first[pairs[k, 1] + 1] += 1
-    for e in range(n_el):
-        first[e + 1] += first[e]
-    pos = first[:-1].copy()
-    ent = np.empty(2 * n_p, np.int64)  # entry q < n_p: side a of pair q; q >= n_p: side b of pair q - n_p
-    key = np.empty(2 * n_p, np.int64)  # partner chain of each entry
-    for k in range(n_p):
-        p = pos[pairs[k, 0]]
-        pos[pairs[k, 0]] += 1
-        ent[p] = k
-        key[p] = elem_chain[pairs[k, 1]]
-        p = pos[pairs[k, 1]]
-        pos[pairs[k, 1]] += 1
-        ent[p] = n_p + k
-        key[p] = elem_chain[pairs[k, 0]]
-    ids = np.empty(2 * n_p, np.int64)
-    n_grp = 0
-    for e in range(n_el):
-        for p in range(first[e] + 1, first[e + 1]):
-            ke = key[p]
-            en = ent[p]
-            q = p - 1
-            while q >= first[e] and key[q] > ke:
-                key[q + 1] = key[q]
-                ent[q + 1] = ent[q]
-                q -= 1
-            key[q + 1] = ke
-            ent[q + 1] = en
-        for p in range(first[e], first[e + 1]):
-            if p > first[e] and key[p] != key[p - 1]:
-                n_grp += 1
-            ids[ent[p]] = n_grp
-        if first[e + 1] > first[e]:
-            n_grp += 1
-    return ids[:n_p].copy(), ids[n_p:].copy(), n_grp
+    parts = np.zeros(2, np.int64)
+    return _pair_groups_parts(pairs, elem_chain, parts, False)
+
+
+@njit(cache=True)
+def _side_weights(pairs, elem_chain, weight, out):
+    """``out[k] = weight[chain of pairs[k, 0], chain of pairs[k, 1]]`` (the groups' side weights)."""
+    for k in range(pairs.shape[0]):
+        out[k] = weight[elem_chain[pairs[k, 0]], elem_chain[pairs[k, 1]]]
 
 
 @njit(cache=True)

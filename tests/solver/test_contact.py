@@ -499,7 +499,94 @@ def test_pair_groups_number_by_element_and_partner_chain():
     keys = np.r_[pairs[:, 0] * n_chain + a["chain"][pairs[:, 1]], pairs[:, 1] * n_chain + a["chain"][pairs[:, 0]]]
     _, ref = np.unique(keys, return_inverse=True)  # ids ascending with (element, partner chain)
     assert n_grp == ref.max() + 1 and np.array_equal(np.r_[ga, gb], ref)
+    n_el = len(a["elements"])
+    for parts in ([0, n_el], [0, 7, 100, n_el], [0, 0, 50, 51, n_el]):  # element ranges, serial and threads
+        for par in (False, True):
+            ga2, gb2, n2 = K._pair_groups_parts(pairs, a["chain"], np.array(parts, np.int64), par)
+            assert n2 == n_grp and np.array_equal(ga2, ga) and np.array_equal(gb2, gb)
+    perm = np.random.default_rng(0).permutation(len(pairs))  # a list out of order: the same ids per pair
+    ga3, gb3, n3 = K._pair_groups(np.ascontiguousarray(pairs[perm]), a["chain"], n_chain)
+    assert n3 == n_grp and np.array_equal(ga3, ga[perm]) and np.array_equal(gb3, gb[perm])
     pairs2, gaps = K._build_pairs_gaps(x, a["elements"], a["radius"], 5e-6, a["fibre"], a["s_lo"], a["s_hi"], 2.0)
     g = np.zeros(len(pairs))
     K._pair_gaps(x, a["elements"], a["radius"], pairs, g)
     assert np.array_equal(pairs2, pairs) and np.array_equal(gaps, g)
+
+
+# ---------------------------------------------------------------- broad phase over threads
+def _broad_args(x, el, skin):
+    a = system_arrays(make_system(x, el))
+    return (x, a["elements"], a["radius"], skin, a["fibre"], a["s_lo"], a["s_hi"], 2.0)
+
+
+def _same_list(got, ref):
+    assert np.array_equal(got[0], ref[0])  # same pairs, same order
+    assert np.array_equal(got[1].view(np.int64), ref[1].view(np.int64))  # bit-identical gaps
+
+
+@pytest.mark.parametrize("n_chunks", [1, 3, 16])
+def test_chunked_and_threaded_broad_phase_give_the_serial_list(n_chunks):
+    x, el = random_bundle(30, 20, seed=7)
+    args = _broad_args(x, el, 4e-6)
+    ref = K._build_pairs_gaps(*args)
+    assert len(ref[0]) > 300
+    assert np.array_equal(ref[0], K._brute_force_pairs(*args))
+    for par in (False, True):
+        _same_list(K._build_pairs_gaps(*args, 2, n_chunks, par, 12, 2), ref)
+
+
+def test_broad_phase_overflow_restart_gives_the_same_list():
+    # room for 1 pair per element: most chunks overflow and are searched again (twice, three times)
+    x, el = random_bundle(30, 20, seed=8)
+    args = _broad_args(x, el, 4e-6)
+    ref = K._build_pairs_gaps(*args)
+    for par in (False, True):
+        for n_chunks in (1, 5, 40):
+            _same_list(K._build_pairs_gaps(*args, 2, n_chunks, par, 0, 2), ref)
+
+
+@pytest.mark.parametrize("pairing", ["nodes", "groups"])
+def test_parallel_rebuild_gives_the_serial_pair_list(pairing):
+    x, el = random_bundle(120, 20, seed=9)  # 2,400 elements: the threaded rebuild
+    lists = []
+    for par in (False, True):
+        c = BeamContact(friction=0.3, parallel_rebuild=par, pairing=pairing)
+        c.prepare(make_system(x, el), np.full(len(x), 1e-10))
+        assert c._par_rebuild == par and not c._par
+        y = x + np.random.default_rng(1).normal(scale=1e-6, size=x.shape)
+        c._rebuild(y)
+        lists.append((c.pairs, c._g_ref.copy(), c._grp_a.copy(), c._grp_b.copy(), c._n_grp))
+    assert len(lists[0][0]) > 1000
+    _same_list(lists[1], lists[0])
+    assert lists[1][4] == lists[0][4] and np.array_equal(lists[1][2], lists[0][2])
+    assert np.array_equal(lists[1][3], lists[0][3])
+
+
+def _with_transverse(x, el, n_across, seed):
+    """A bundle plus ``n_across`` long single elements across it in various directions (oversize boxes)."""
+    rng = np.random.default_rng(seed)
+    xs, els = [x], [el]
+    off = len(x)
+    for k in range(n_across):
+        d = np.zeros(3)
+        d[k % 3] = 1.0
+        d += rng.normal(scale=0.2, size=3)
+        c = rng.uniform(-20e-6, 20e-6, 3) * [1, 1, 4]
+        xs.append(np.array([c - 40e-6 * d, c + 40e-6 * d]))
+        els.append(np.array([[off, off + 1]]))
+        off += 2
+    return np.vstack(xs), np.vstack(els)
+
+
+@pytest.mark.parametrize("n_across", [1, 6])
+def test_oversize_elements_among_axial_ones_match_brute_force(n_across):
+    x, el = _with_transverse(*random_bundle(30, 20, seed=11, spread=20e-6), n_across, seed=n_across)
+    args = _broad_args(x, el, 4e-6)
+    ref = K._brute_force_pairs(*args)
+    over = np.flatnonzero(np.isin(ref, np.arange(len(el) - n_across, len(el))).any(axis=1))
+    assert len(over) >= 2 * n_across  # the transverse elements cross the bundle
+    for frac in (0.0, 0.005, 0.05, 0.5):  # cells from the largest extent .. from the median
+        for par in (False, True):
+            got = K._build_pairs_gaps(*args, 2, 7, par, 12, 2, frac)
+            assert np.array_equal(got[0], ref)
+            _same_list(got, K._build_pairs_gaps(*args, 2, 1, False, 12, 2, 0.0))
