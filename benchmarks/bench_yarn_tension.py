@@ -46,11 +46,21 @@ min (2,007 rebuilds of 1.95 → 0.81 s; per step 112 → 106 ms, skin test 4.6 �
 translations fail), a second run (06:49-06:54, load ≈ 0.2-0.8): 103 → 76 min (rebuilds 1.73 → 0.88 s,
 per step 102 → 105 ms, skin test 4.2 → 7.5 ms, pair forces 74.5 → 73.8 ms).
 
+Measured 2026-12-15 09:14-09:19 (load ≈ 1, interleaved; old = a449530, new = the soft group minimum
+and the faster broad phase; ``--lengths-mm 15 --steps 100 --rebuilds-per-step 0.0853``, the rate of the
+complete 3 mm run below): 103.0 → 89.7 ms per step, rebuild 956 → 874 ms, projected 81.7 → 72.7 min.
+That projection is too low: at 100 mm/min the strain rate falls as 1 / length, so in steps 20-120
+the 15 mm yarn has hardly compacted and few pairs act. ``--full`` on 3 mm (to 30 %, the whole range
+of compaction) is the better basis for the cost per element-step (see the closing notes).
+The 3 mm yarn to 30 % with the soft minimum: complete, 5,333 steps, 455 rebuilds, energy error
+1.08 %; the old code stopped at 13.2 % strain on the energy check.
+
 Usage::
 
     nice python benchmarks/bench_yarn_tension.py                      # 1, 3 and 15 mm, 200 steps
     nice python benchmarks/bench_yarn_tension.py --lengths-mm 1 --steps 100
     nice python benchmarks/bench_yarn_tension.py --lengths-mm 15 --skin-um 2.5,5,10
+    python benchmarks/bench_yarn_tension.py --lengths-mm 3 --full --contact-threads parallel   # idle cores
 """
 
 from __future__ import annotations
@@ -74,6 +84,7 @@ from solver.scenes._geometry import scene_geometry
 from solver.elements import element_stable_dt
 length_um, n_steps, mu, rs, skin, pen = (float(sys.argv[1]), int(sys.argv[2]), sys.argv[3], float(sys.argv[4]),
                                          sys.argv[5], float(sys.argv[6]))
+contact_threads = sys.argv[9]
 d = {"name": "bench", "geometry": {"element_length_um": 15,
      "phantom": {"preset": "ring-spun", "seed": 0, "params": {"n_slices": int(round(length_um / 0.81147))}}},
      "load": {"kind": "yarn-tension", "end_rotation": "restricted", "strain": 0.3, "rate_mm_per_min": 100,
@@ -82,6 +93,8 @@ d = {"name": "bench", "geometry": {"element_length_um": 15,
      "solver": {"threads": sys.argv[7], "check_every": 50, "rotary_inertia_scaling": rs}}
 if mu != "none":
     d["contact"] = {"friction": float(mu), "penalty_scale": pen}
+    if contact_threads != "default":
+        d["contact"]["threads"] = contact_threads
     if skin != "default":
         d["contact"]["skin_um"] = float(skin)
 t0 = time.perf_counter()
@@ -120,7 +133,7 @@ if sys.argv[8] == "full" and c is not None:  # on to 30 %: count and time the re
         inner(x)
         rb_cpu[0] += time.process_time() - t
     c._rebuild = _timed
-    n0, tc0 = int(c.n_rebuilds), time.process_time()
+    n0, tc0, tw0 = int(c.n_rebuilds), time.process_time(), time.perf_counter()
     k, stop = 0, ""
     try:
         while sim.t < case.t_end_s:
@@ -131,7 +144,7 @@ if sys.argv[8] == "full" and c is not None:  # on to 30 %: count and time the re
     # all rebuilds from t = 0 (not the first build nor the 3 forced ones) over all steps; the
     # forced ones (above) sit between the window and this run
     full = {"full_steps": warm + n_steps + k, "full_rebuilds": n_rb_warm - 1 + n_rb0 + int(c.n_rebuilds) - n0,
-            "full_cpu_s": time.process_time() - tc0 + wc, "full_rebuild_cpu_s": rb_cpu[0],
+            "full_cpu_s": time.process_time() - tc0 + wc, "full_wall_s": time.perf_counter() - tw0 + w, "full_rebuild_cpu_s": rb_cpu[0],
             "full_rebuilds_timed": int(c.n_rebuilds) - n0, "full_strain": case.strain_of_t(sim.t), "full_stop": stop}
     del c._rebuild
 ms = sim.mass_scaling if hasattr(sim, "mass_scaling") else 1e9
@@ -159,13 +172,13 @@ print(json.dumps({"elements": int(sim.system.n_elements), "fibres": int(geo.n_fi
 
 
 def measure(length_um: float, steps: int, mu: str, rs: float = 1.0, skin: str = "default", pen: float = 1.0,
-            threads: str = "serial", full: bool = False, root: Path = ROOT) -> dict:
+            threads: str = "serial", full: bool = False, root: Path = ROOT, contact_threads: str = "default") -> dict:
     """Build the ring-spun yarn of ``length_um`` and time ``steps`` steps in a child process
     (``full``: then run on to 30 % strain, counting and timing the pair-list rebuilds), with the
     code of ``root``."""
     env = {**os.environ, "PYTHONPATH": str(root)}
     p = subprocess.run([sys.executable, "-c", _CHILD, str(length_um), str(steps), mu, str(rs), skin, str(pen),
-                        threads, "full" if full else "window"],
+                        threads, "full" if full else "window", contact_threads],
                        cwd=root,
                        env=env, capture_output=True, text=True)
     if p.returncode != 0:
@@ -192,6 +205,9 @@ def main(argv=None) -> int:
     ap.add_argument("--penalty-scale", default="1", help="contact penalty_scale values to compare (default 1)")
     ap.add_argument("--threads", default="serial", choices=("serial", "parallel"),
                     help="numba kernels (default serial; with parallel read the wall-time projection)")
+    ap.add_argument("--contact-threads", default="default", choices=("default", "serial", "rebuild", "parallel"),
+                    help="[contact] threads (default: the scene default, serial); the cost columns are CPU time, "
+                         "so with threads read the wall columns (wall/cpu, wall min)")
     ap.add_argument("--full", action="store_true",
                     help="run each contact case on to 30 %% strain: measured rebuild count, rebuild time and CPU "
                          "time (columns rb meas, rb ms meas, full min); the projection then uses the measured "
@@ -213,13 +229,14 @@ def main(argv=None) -> int:
     head = (f"{'mm':>5} {'fibres':>6} {'elements':>8} {'build_s':>7} {'rot.sc':>6} {'skin':>7} {'pen':>4} {'dt_s':>9} "
             f"{'dt_ax_s':>9} {'dt_beam':>9} {'dt_cont':>9} {'steps30%':>9} {'beams us':>9} {'search us':>9} {'pairs us':>9} {'rest us':>8} "
             f"{'total us':>9} {'rebuild ms':>10} {'rebuilds':>8} {'proj min':>8} {'beams min':>9} {'peak MB':>7} {'E err':>8} {'KE/U':>7} {'wall/cpu':>6} {'wall min':>9}"
-            f" {'rb meas':>7} {'rb ms meas':>10} {'full min':>8} {'code':>12}")
+            f" {'rb meas':>7} {'rb ms meas':>10} {'full min':>8} {'full wall':>9} {'code':>12}")
     print(head)
     for L in lengths:
         for rs in rss:
             b = measure(L * 1e3, args.steps, "none", rs, threads=args.threads, root=roots[0])
             for skin, pen, root in [(sk, pe, ro) for sk in skins for pe in pens for ro in roots]:
-                c = (measure(L * 1e3, args.steps, args.mu, rs, skin, pen, args.threads, args.full, root)
+                c = (measure(L * 1e3, args.steps, args.mu, rs, skin, pen, args.threads, args.full, root,
+                             args.contact_threads)
                      if args.mu != "none" else b)
                 n30 = c["t_end_s"] / c["dt_s"]
                 if "full_rebuilds" in c:
@@ -242,7 +259,8 @@ def main(argv=None) -> int:
                       f"{c['wall_us_step'] / max(c['us_step'], 1e-9):>6.2f} "
                       f"{(n30 * c['wall_us_step'] * 1e-6 + c['rebuilds_30'] * c['rebuild_s']) / 60:>9.1f}"
                       + (f" {c['full_rebuilds']:>7} {c['full_rebuild_cpu_s'] / max(c['full_rebuilds'], 1) * 1e3:>10.1f}"
-                         f" {c['full_cpu_s'] / 60:>8.2f}" if "full_rebuilds" in c else f" {'-':>7} {'-':>10} {'-':>8}")
+                         f" {c['full_cpu_s'] / 60:>8.2f} {c['full_wall_s'] / 60:>9.2f}" if "full_rebuilds" in c
+                         else f" {'-':>7} {'-':>10} {'-':>8} {'-':>9}")
                       + f" {root.name:>12}"
                       + (f"  (run to 30 % stopped at strain {c['full_strain']:.3f}, step {c['full_steps']}: "
                          f"{c['full_stop']})" if c.get("full_stop") else ""), flush=True)
