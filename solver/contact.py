@@ -579,7 +579,9 @@ class BeamContact:
         four pairs of weight 1/2 (up to ``2 k`` on one node), and a node pressed by two
         partner fibres at once (dense yarns) carries twice that: ``c = 4``. With ``"nodes"``
         ``c = 1`` (one contact per node). Measured on the tracked yarn's tension run: with
-        ``c = 2`` an element blew up at 25 % strain, with ``c = 4`` it runs to 30 %.
+        ``c = 2`` an element blew up at 25 % strain, with ``c = 4`` it runs to 30 %. With the soft
+        group minimum, ``c = 2`` on the 1 mm ring-spun yarn (μ 0.3, mass scaling 1e9) also ran
+        away (the solver's kinetic-energy stop) after 1,100 steps at about 25 % strain.
         """
         k = (4.0 if self._groups else 1.0) * max(self.stiffness_N_m, self.tangential_stiffness_N_m)
         return math.sqrt(self._m_min / k) if self._m_min > 0 and k > 0 else math.inf
