@@ -324,18 +324,19 @@ class BeamContact:
         ``"groups"``; the capstan-fibre verification case runs both.
     smoothing_m : float, optional
         With ``pairing="groups"``: width w [m] of the soft minimum of a group's gaps,
-        ``M = -w log(1 + sum_k (exp(-min(g_k, 0) / w) - 1))`` (see ``_pair_forces``); the
-        group's force is shared by its penetrating pairs with weights ∝ ``exp(-g_k / w)``.
-        Default: 1 % of the mean contact radius (0.05 μm for 5 μm fibres); 0: the hard
-        minimum (one pair per group).
+        ``M = g_min - w log sum_k exp(-(g_k - g_min) / w)`` (see ``_pair_forces``); the
+        group's force is shared by its pairs with weights ``exp(-(g_k - g_min) / w)``
+        (normalised; below ``exp(-6)`` of the deepest pair's: none). Default: 1 % of the mean
+        contact radius (0.05 μm for 5 μm fibres); 0: the hard minimum (one pair per group).
         Near-parallel fibres in line contact have many pairs of nearly equal gap; a hard
         minimum hops between them (on a 3 mm ring-spun yarn about one active contact in
         eight changed its minimising pair per step), and each hop is a kink of the contact
         potential that the explicit step crosses with an error; the errors do not cancel:
         the energy balance drifted by 1.6 % by 8.5 % strain at the default step, and ∝ dt³.
-        The soft minimum is smooth in the gaps of penetrating pairs and continuous where a pair
-        starts to penetrate (its share then is at most ``e^-1 kn w``); deeper than a few w it
-        is the hard minimum minus at most ``w log n`` for n equal pairs.
+        The soft minimum is smooth in the gaps and lies below the hard one by at most
+        ``w log n`` for n equal gaps: surfaces touch up to that much early (initial contact
+        kept stress-free is offset for it). It lets more pairs act, which costs: see
+        ``docs/solver.md``.
     parallel : bool, optional
         Run the pair kernel on numba threads (same results). Default: serial. 3 mm ring-spun
         yarn (57,537 elements, 468,639 pairs, ``pairing="groups"``; ``benchmarks/bench_contact.py
