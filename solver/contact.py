@@ -329,8 +329,8 @@ class BeamContact:
         (normalised; below ``exp(-6)`` of the deepest pair's: none). Default: 1 % of the mean
         contact radius (0.05 μm for 5 μm fibres); 0: the hard minimum (one pair per group).
         Near-parallel fibres in line contact have many pairs of nearly equal gap; a hard
-        minimum hops between them (on a 3 mm ring-spun yarn about one active contact in
-        eight changed its minimising pair per step), and each hop is a kink of the contact
+        minimum hops between them (on a 3 mm ring-spun yarn about one active pair in
+        ten changed its group weight per step), and each hop is a kink of the contact
         potential that the explicit step crosses with an error; the errors do not cancel:
         the energy balance drifted by 1.6 % by 8.5 % strain at the default step, and ∝ dt³.
         The soft minimum is smooth in the gaps and lies below the hard one by at most
