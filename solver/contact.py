@@ -74,7 +74,7 @@ __all__ = ["BeamContact", "contact_radii", "group_side_weights"]
 logger = logging.getLogger(__name__)
 
 _OVERCLOSURE_MODES = ("report", "keep", "ramp")
-#: default soft-minimum width of a group, as a fraction of the mean contact radius (BeamContact smoothing_m)
+#: default soft-minimum width of a group, as a fraction of the median element contact radius (BeamContact smoothing_m)
 _SMOOTHING_RADII = 0.01
 #: element count from which ``parallel=True`` also runs the pair-list rebuild over threads
 #: (below it the threads' start-up outweighs the search; same list either way)
@@ -326,7 +326,7 @@ class BeamContact:
         With ``pairing="groups"``: width w [m] of the soft minimum of a group's gaps,
         ``M = g_min - w log sum_k exp(-(g_k - g_min) / w)`` (see ``_pair_forces``); the
         group's force is shared by its pairs with weights ``exp(-(g_k - g_min) / w)``
-        (normalised; below ``exp(-6)`` of the deepest pair's: none). Default: 1 % of the mean
+        (normalised; below ``exp(-6)`` of the deepest pair's: none). Default: 1 % of the median
         contact radius (0.05 μm for 5 μm fibres); 0: the hard minimum (one pair per group).
         Near-parallel fibres in line contact have many pairs of nearly equal gap; a hard
         minimum hops between them (on a 3 mm ring-spun yarn about one active pair in
@@ -445,7 +445,7 @@ class BeamContact:
         self.tangential_stiffness_N_m = self.tangential_ratio * self.stiffness_N_m
         self._smooth = 0.0 if not self._groups else (
             self.smoothing_m if self.smoothing_m is not None else
-            _SMOOTHING_RADII * float(np.mean(self._r)) if self._r.size else 0.0)
+            _SMOOTHING_RADII * float(np.median(self._r)) if self._r.size else 0.0)
         self._skin = self.skin_m if self.skin_m is not None else float(np.mean(self._r)) if self._r.size else 1.0
         pos = m[m > 0]
         self._m_min = float(pos.min()) if pos.size else 0.0

@@ -356,7 +356,7 @@ class ContactConfig:
     smoothing_um : float, optional
         With ``"groups"``: width (μm) of the soft minimum over the segment pairs of one element
         and one partner fibre, which shares a line contact smoothly among its near-equal pairs
-        (``smoothing_m`` of :class:`solver.BeamContact`). Default (none): 1 % of the mean fibre
+        (``smoothing_m`` of :class:`solver.BeamContact`). Default (none): 1 % of the median fibre
         radius; 0: the hard minimum (the energy balance of dense, dynamic yarns then drifts).
     threads : {"serial", "rebuild", "parallel"}
         Numba threads for contact: none (default), the pair-list rebuild only (the same list;

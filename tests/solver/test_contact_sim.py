@@ -202,14 +202,16 @@ def test_group_side_weights_fine_side_carries_a_coarse_partner():
 def test_capstan_fibre_shared_weights_hard_minimum_hops_soft_minimum_closes(monkeypatch):
     # the diagnosis: with weight 1/2 from the core's side, the core element's one (hard) group
     # minimum hops between the ~25 near-equal contacts of the wrapped fibre: the energy check
-    # stops the run; the soft minimum shares the force among them and closes the balance
+    # stops the run; a soft minimum half the fibre radius wide shares the force among them and
+    # closes the balance (the default, 1 % of the median radius = 2 nm, is too narrow for this
+    # contrived case and also stops; the scenes use the fine side's groups only, which pass)
     from solver import contact
     from solver.verify.contact_cases import capstan_case
 
     monkeypatch.setattr(contact, "group_side_weights", lambda length, r, chain, n: np.full((n, n), 0.5))
     with pytest.raises(SolverInstability, match="energy balance"):
         capstan_case(np.pi, 0.3, partner="fibre", pairing="groups", smoothing_m=0.0)
-    soft = capstan_case(np.pi, 0.3, partner="fibre", pairing="groups")
+    soft = capstan_case(np.pi, 0.3, partner="fibre", pairing="groups", smoothing_m=1e-7)
     assert soft["energy_balance_error"] < 1e-5 and soft["error"] < 0.02 and soft["backward_error"] < 0.02
     monkeypatch.undo()
     assert capstan_case(np.pi, 0.3, partner="fibre", pairing="groups")["energy_balance_error"] < 1e-6
