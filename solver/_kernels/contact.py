@@ -29,8 +29,6 @@ See ``benchmarks/bench_contact.py`` for measured times per step.
 
 from __future__ import annotations
 
-import types
-
 import numpy as np
 from numba import njit, prange  # noqa: F401  (prange: serial range in non-parallel kernels)
 
@@ -38,6 +36,7 @@ from ct2fibre._shared._segment_kernels import PARALLEL_SIN2 as _PARALLEL_SIN2
 from ct2fibre._shared._segment_kernels import segment_closest_params as _closest_params
 from ct2fibre._shared._segment_kernels import segment_pair_distance as _segment_pair_distance
 
+from ._twin import parallel_twin
 from .contact_broad import _build_pairs, _build_pairs_gaps  # noqa: F401  (the broad phase, re-exported)
 
 
@@ -873,16 +872,8 @@ def _pair_forces(
     return e_el + e_grp, e_damp, e_fric, e_off
 
 
-def _renamed_copy(fn, name):
-    """A copy of the plain Python function ``fn`` named ``name`` (its own numba cache entry)."""
-    g = types.FunctionType(fn.__code__, fn.__globals__, name, fn.__defaults__, fn.__closure__)
-    g.__qualname__ = name
-    g.__doc__ = fn.__doc__
-    return g
-
-
 #: :func:`_pair_forces` with passes 1 and 3 over numba threads (``prange``): the same results.
-_pair_forces_par = njit(cache=True, parallel=True)(_renamed_copy(_pair_forces.py_func, "_pair_forces_par"))
+_pair_forces_par = parallel_twin(_pair_forces, "_pair_forces_par")
 
 
 @njit(cache=True)
@@ -1005,20 +996,8 @@ def _pair_groups_parts(pairs, elem_chain, parts, parallel):
 
 @njit(cache=True)
 def _groups_ser(pairs, elem_chain, parts, a_start, a_list, a_key, b_start, b_list, b_key, max_deg, grp_a, grp_b, cnt):
-    """The parts of :func:`_pair_groups_parts` in turn; ``cnt[-1]`` receives the number of groups."""
-    n_t = parts.shape[0] - 1
-    for t in range(n_t):
-        cnt[t] = _groups_part(parts[t], parts[t + 1], pairs, elem_chain, a_start, a_list, a_key, b_start, b_list,
-                              b_key, max_deg, grp_a, grp_b)
-    g0 = _exclusive_sum(cnt)
-    for t in range(n_t):
-        _groups_offset(parts[t], parts[t + 1], a_start, a_list, b_start, b_list, grp_a, grp_b, g0[t])
-    cnt[-1] = g0[-1]
-
-
-@njit(cache=True, parallel=True)
-def _groups_par(pairs, elem_chain, parts, a_start, a_list, a_key, b_start, b_list, b_key, max_deg, grp_a, grp_b, cnt):
-    """:func:`_groups_ser` over numba threads, one part each."""
+    """The parts of :func:`_pair_groups_parts` (``prange``: in turn here, over threads in
+    ``_groups_par``); ``cnt[-1]`` receives the number of groups."""
     n_t = parts.shape[0] - 1
     for t in prange(n_t):
         cnt[t] = _groups_part(parts[t], parts[t + 1], pairs, elem_chain, a_start, a_list, a_key, b_start, b_list,
@@ -1027,6 +1006,10 @@ def _groups_par(pairs, elem_chain, parts, a_start, a_list, a_key, b_start, b_lis
     for t in prange(n_t):
         _groups_offset(parts[t], parts[t + 1], a_start, a_list, b_start, b_list, grp_a, grp_b, g0[t])
     cnt[-1] = g0[-1]
+
+
+#: :func:`_groups_ser` over numba threads, one part each (the same ids).
+_groups_par = parallel_twin(_groups_ser, "_groups_par")
 
 
 @njit(cache=True)

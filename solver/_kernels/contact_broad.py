@@ -40,6 +40,8 @@ from numba import njit, prange
 from ct2fibre._shared._segment_kernels import PARALLEL_SIN2 as _PARALLEL_SIN2
 from ct2fibre._shared._segment_kernels import segment_closest_params as _closest_params
 
+from ._twin import parallel_twin
+
 #: share of elements whose boxes may exceed the extent the cells are sized from (searched apart)
 _OVERSIZE_FRAC = 0.005
 #: relative margin of the box-distance filter (round-off of the boxes and of the closest points)
@@ -332,21 +334,16 @@ def _scan_range(q_lo, q_hi, skin, exclusion_factor, box_tol, reach, dims, cs, h_
 def _scan_chunks(bounds, todo, skin, exclusion_factor, box_tol, reach, dims, cs, h_max, keys, start, sbox, sseg,
                  sint, pa, pb, pg, chunk_base, chunk_cap, chunk_n):
     """:func:`_scan_range` of each chunk ``c`` with ``todo[c]`` (sorted positions ``bounds[c]`` to
-    ``bounds[c + 1]``, output slice ``chunk_base[c]``, ``chunk_cap[c]``) into ``chunk_n[c]`` (serial)."""
-    for c in range(bounds.shape[0] - 1):
-        if todo[c]:
-            chunk_n[c] = _scan_range(bounds[c], bounds[c + 1], skin, exclusion_factor, box_tol, reach, dims, cs,
-                                     h_max, keys, start, sbox, sseg, sint, pa, pb, pg, chunk_base[c], chunk_cap[c])
-
-
-@njit(cache=True, parallel=True)
-def _scan_chunks_par(bounds, todo, skin, exclusion_factor, box_tol, reach, dims, cs, h_max, keys, start, sbox,
-                     sseg, sint, pa, pb, pg, chunk_base, chunk_cap, chunk_n):
-    """:func:`_scan_chunks` over numba threads."""
+    ``bounds[c + 1]``, output slice ``chunk_base[c]``, ``chunk_cap[c]``) into ``chunk_n[c]``
+    (``prange``: serial here, over threads in ``_scan_chunks_par``)."""
     for c in prange(bounds.shape[0] - 1):
         if todo[c]:
             chunk_n[c] = _scan_range(bounds[c], bounds[c + 1], skin, exclusion_factor, box_tol, reach, dims, cs,
                                      h_max, keys, start, sbox, sseg, sint, pa, pb, pg, chunk_base[c], chunk_cap[c])
+
+
+#: :func:`_scan_chunks` over numba threads.
+_scan_chunks_par = parallel_twin(_scan_chunks, "_scan_chunks_par")
 
 
 @njit(cache=True)
@@ -400,21 +397,9 @@ def _place_part(a_lo, a_hi, p0, chunk_base, chunk_n, pa, pb, pg, count, res, gap
 
 @njit(cache=True)
 def _sort_pairs(parts, chunk_base, chunk_n, pa, pb, pg, n_el):
-    """The chunks' pairs in lexicographic order, serial: ``(res (P, 2), gaps (P,))``."""
-    count = np.empty(n_el, np.int64)
-    tot = np.zeros(parts.shape[0], np.int64)
-    for t in range(parts.shape[0] - 1):
-        tot[t + 1] = tot[t] + _count_part(parts[t], parts[t + 1], chunk_base, chunk_n, pa, count)
-    res = np.empty((tot[-1], 2), np.int64)
-    gaps = np.empty(tot[-1])
-    for t in range(parts.shape[0] - 1):
-        _place_part(parts[t], parts[t + 1], tot[t], chunk_base, chunk_n, pa, pb, pg, count, res, gaps)
-    return res, gaps
-
-
-@njit(cache=True, parallel=True)
-def _sort_pairs_par(parts, chunk_base, chunk_n, pa, pb, pg, n_el):
-    """:func:`_sort_pairs` over numba threads, one range of first elements each (the same result)."""
+    """The chunks' pairs in lexicographic order, one range of first elements per part
+    (``prange``: serial here, over threads in ``_sort_pairs_par``, the same result):
+    ``(res (P, 2), gaps (P,))``."""
     count = np.empty(n_el, np.int64)
     n_t = parts.shape[0] - 1
     tot_t = np.zeros(n_t, np.int64)
@@ -428,6 +413,10 @@ def _sort_pairs_par(parts, chunk_base, chunk_n, pa, pb, pg, n_el):
     for t in prange(n_t):
         _place_part(parts[t], parts[t + 1], tot[t], chunk_base, chunk_n, pa, pb, pg, count, res, gaps)
     return res, gaps
+
+
+#: :func:`_sort_pairs` over numba threads.
+_sort_pairs_par = parallel_twin(_sort_pairs, "_sort_pairs_par")
 
 
 @njit(cache=True)
