@@ -495,10 +495,10 @@ class BeamContact:
     def _unit_evaluation(self, x0: np.ndarray) -> float:
         """Pair forces at rest at ``x0`` with unit stiffness; returns the elastic energy per N/m."""
         return _k._pair_forces(
-            x0, np.zeros_like(x0), self._el, self._r, self._m, self._pairs, self._grp_a, self._grp_b, self._sw_a,
+            x0, np.zeros_like(x0), self._el, self._r, self._m, self._pairs, self._g_start, self._g_ent, self._sw_a,
             self._sw_b, self._n_grp, self._groups, self._drop, self._nbr, self._ut, self._slip, self._off,
             1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, self._p_fn, self._p_ft, self._p_n, self._p_s, self._p_t, self._p_gap,
-            self._p_fd, self._g_ref, self._disp_el, 1.0, self._work, self._gwork, self._smooth)[0]
+            self._p_fd, self._g_ref, self._disp_el, 1.0, self._work, self._slots, self._smooth)[0]
 
     def _unbias_offsets(self, x0: np.ndarray) -> None:
         """Offsets for stress-free initial contact under the soft group minimum.
@@ -547,13 +547,13 @@ class BeamContact:
         else:
             w = 1.0
         e_el, e_d1, e_f1, e_o = (_k._pair_forces_par if self._par else _k._pair_forces)(
-            x, v, self._el, self._r, self._m, self._pairs, self._grp_a, self._grp_b, self._sw_a, self._sw_b,
+            x, v, self._el, self._r, self._m, self._pairs, self._g_start, self._g_ent, self._sw_a, self._sw_b,
             self._n_grp, self._groups, self._drop, self._nbr,
             self._ut, self._slip, self._off, w, self._w_prev,
             self.stiffness_N_m, self.tangential_stiffness_N_m, self.damping_ratio,
             self.friction_static, self.friction, float(dt),
             self._p_fn, self._p_ft, self._p_n, self._p_s, self._p_t, self._p_gap, self._p_fd,
-            self._g_ref, self._disp_el, self._sigma, self._work, self._gwork, self._smooth)  # pairs provably apart since the build: skipped
+            self._g_ref, self._disp_el, self._sigma, self._work, self._slots, self._smooth)  # pairs provably apart since the build: skipped
         e_d += e_d1  # this step's first half and the previous step's second half
         e_f += e_f1
         self._w_prev = w
@@ -701,11 +701,13 @@ class BeamContact:
                 self._grp_a, self._grp_b, self._n_grp = _k._pair_groups_parts(self._pairs, self._chain, parts, True)
             else:
                 self._grp_a, self._grp_b, self._n_grp = _k._pair_groups(self._pairs, self._chain, self._n_chain)
+            self._g_start, self._g_ent = _k._group_ends(self._grp_a, self._grp_b, self._n_grp)
             self._sw_a = np.empty(p)
             _k._side_weights(self._pairs, self._chain, self._side_weight, self._sw_a)
             self._sw_b = 1.0 - self._sw_a
         else:  # the node rules never read the groups
             self._grp_a = self._grp_b = np.zeros(p, np.int64)
+            self._g_start = self._g_ent = np.zeros(1, np.int64)
             self._sw_a = self._sw_b = np.zeros(p)
             self._n_grp = 0
         # pooled arrays (views, refilled): no fresh pages per rebuild while P fits; the friction
@@ -723,8 +725,8 @@ class BeamContact:
         self._p_gap = self._pooled("p_gap", (p,), np.float64, np.nan)
         self._p_fd = self._pooled("p_fd", (p,), np.float64, 0.0)
         self._g_ref = np.zeros(p)  # gaps at the last build [m] (filled by _rebuild / set_state)
-        self._work = self._pooled("work", (6, p), np.float64, None)  # scratch of the pair kernel
-        self._gwork = self._pooled("gwork", (2, max(self._n_grp, 1)), np.float64, None)  # (per group)
+        self._work = self._pooled("work", (3, p), np.float64, None)  # scratch of the pair kernel
+        self._slots = self._pooled("slots", (2 * p, 2), np.float64, None)  # (per pair end, for the groups)
         self.n_active = 0
 
     def _pooled(self, name: str, shape: tuple, dtype, fill) -> np.ndarray:

@@ -476,10 +476,10 @@ def _pending_work(elements, pairs, v, p_fd, p_ft, p_n, p_s, p_t, dt):
 
 @njit(cache=True)
 def _pair_forces(
-    x, v, elements, radius, node_mass, pairs, grp_a, grp_b, sw_a, sw_b, n_grp, use_groups, drop_end, nbr_node,
+    x, v, elements, radius, node_mass, pairs, g_start, g_ent, sw_a, sw_b, n_grp, use_groups, drop_end, nbr_node,
     ut, slip, off, off_weight, off_weight_prev,
     kn, kt, zeta, mu_s, mu_k, dt,
-    p_fn, p_ft, p_n, p_s, p_t, p_gap, p_fd, g_ref, disp_el, sigma, work, gwork, smooth,
+    p_fn, p_ft, p_n, p_s, p_t, p_gap, p_fd, g_ref, disp_el, sigma, work, slots, smooth,
 ):
     """Penalty normal force, contact damping and Coulomb friction for each candidate pair.
 
@@ -517,8 +517,9 @@ def _pair_forces(
     x, v : (N, 3) float64 — positions [m], velocities [m/s].
     elements : (E, 2) int64; radius : (E,) [m]; node_mass : (N,) [kg].
     pairs : (P, 2) int64 candidate pairs.
-    grp_a, grp_b : (P,) int64 — group of each pair seen from element i (partner chain of j)
-        and from element j (partner chain of i), ids in ``0 .. n_grp - 1``.
+    g_start, g_ent : (n_grp + 1,), (2 P,) int64 — the groups' pair ends (:func:`_group_ends`):
+        a group is one element and one partner fibre chain; end ``2 k`` is pair k seen from element
+        i (group of i with the chain of j), ``2 k + 1`` from element j. n_grp : number of groups.
     sw_a, sw_b : (P,) float64 — side weights ``a_G`` of those two groups (``sw_a + sw_b = 1``).
     use_groups : bool — True: the group-minimum potential above; False: the node rules
         (weight 1 or 0): a contact clamped to a shared node is kept by one element only
@@ -546,7 +547,8 @@ def _pair_forces(
         (``R = r_i + r_j``) is provably apart and skipped: no closest points,
         ``p_gap`` holds that positive lower bound, ``p_s``, ``p_t``, ``p_n`` keep stale
         values (its forces are 0, as they would be). The results are unchanged.
-    work : (6, P) float64 scratch (no allocation per step); gwork : (2, n_grp) float64 scratch.
+    work : (3, P) float64 scratch (no allocation per step); slots : (2 P, 2) float64 scratch
+        (per pair end: its weight and weight x group minimum from that end's group).
     smooth : soft-minimum width [m] (groups only; 0: the hard minimum).
 
     Returns
@@ -559,9 +561,9 @@ def _pair_forces(
         the caller books that half with :func:`_pending_work`. A stick spring released when
         its pair stops minimising a group counts as dissipated.
 
-    Each pair writes only its own entries and adds its energy terms to sums:
-    :func:`_pair_forces_par` runs passes 1 and 3 over threads with the same forces (the
-    energies are reductions there, equal up to round-off).
+    Each pair (pass 1, 3) or group (pass 2) writes only its own entries and adds its energy
+    terms to sums: :func:`_pair_forces_par` runs the three passes over threads with the same
+    forces (the energies are reductions there, equal up to round-off).
     """
     n_p = pairs.shape[0]
     geff = work[0]
@@ -572,8 +574,6 @@ def _pair_forces(
     soft = use_groups and smooth > 0.0
     cut = _SM_CUT * smooth if soft else 0.0  # (soft: pairs this far above a group minimum carry no share)
     cvec = work[2]
-    ex_a = work[3]
-    ex_b = work[4]
     # --- pass 1: the previous step's second half of work; closest points, gaps, normals
     for k in prange(n_p):  # serial here, threads in _pair_forces_par
         # (no helper calls taking arrays per pair: numba's reference counting of each array
@@ -705,81 +705,61 @@ def _pair_forces(
                         x[p, 0], x[p, 1], x[p, 2], x[nb, 0], x[nb, 1], x[nb, 2], qx, qy, qz,
                         x[q0, 0], x[q0, 1], x[q0, 2], x[q1, 0], x[q1, 1], x[q1, 2], d, nb < elements[e, 1 - end])
             w[k] = 0.0 if dropped else 1.0
-    # --- pass 2: each group's minimum (hard: its minimising pair, ties: lowest pair index), or
+    # --- pass 2: each group's minimum (hard: its minimising pair, ties: the lowest pair index), or
     # the soft one M_G = g_min - w log sum_k exp(-(g_k - g_min) / w) and the shares
-    # dM_G/dg_k = exp(-(g_k - g_min) / w) / sum (w = smooth; they sum to 1)
+    # dM_G/dg_k = exp(-(g_k - g_min) / w) / sum (w = smooth; they sum to 1), group by group over
+    # the group's ends (g_start, g_ent: ascending pair index in each group). Only the pairs that
+    # can act take part: below the cut (hard: penetrating), or all while an initial overclosure
+    # ramps out (their ramp work counts by group weight). Each end's slot receives the pair's
+    # weight a_G sigma_k from that group (slots[e, 0]) and a_G sigma_k M_G (slots[e, 1]); a group
+    # writes only its own ends (threads: one group each). A pair below the cut has both its
+    # groups' slots written this step; the others' slots are stale and never read.
     e_grp = 0.0
-    # the pairs that can act: a group acts only through pairs below the cut (hard: penetrating);
-    # while an initial overclosure ramps out, all (their ramp work counts by group weight)
-    rel = work[5]  # (indices, as floats: exact)
-    n_rel = 0
-    if use_groups:
-        ramping = off_weight != off_weight_prev
-        for k in range(n_p):
-            if geff[k] < cut or ramping:
-                rel[n_rel] = k
-                n_rel += 1
-    gmin = gwork[0]  # per group: its smallest gap, then (soft) M_G
-    gacc = gwork[1]  # per group: (soft) sum_k exp(-(g_k - g_min) / w) (>= 1); (hard) minimising pair
-    for q in range(n_rel):
-        k = int(rel[q])
-        gmin[grp_a[k]] = np.inf
-        gmin[grp_b[k]] = np.inf
-        gacc[grp_a[k]] = 0.0 if soft else -1.0
-        gacc[grp_b[k]] = 0.0 if soft else -1.0
-    for q in range(n_rel):
-        k = int(rel[q])
-        for side in range(2):
-            g = grp_a[k] if side == 0 else grp_b[k]
-            if geff[k] < gmin[g]:
-                gmin[g] = geff[k]
-                if not soft:
-                    gacc[g] = k  # (ties: the lowest pair index, as the list ascends)
-    if soft:
-        inv = 1.0 / smooth
-        for q in range(n_rel):
-            k = int(rel[q])
-            da = (geff[k] - gmin[grp_a[k]]) * inv
-            db = (geff[k] - gmin[grp_b[k]]) * inv
-            ea = np.exp(-da) if da < _SM_CUT else 0.0
-            eb = np.exp(-db) if db < _SM_CUT else 0.0
-            ex_a[k] = ea
-            ex_b[k] = eb
-            gacc[grp_a[k]] += ea
-            gacc[grp_b[k]] += eb
-        for q in range(n_rel):  # M_G (each group once: marked by a negative sum)
-            k = int(rel[q])
-            for side in range(2):
-                g = grp_a[k] if side == 0 else grp_b[k]
-                if gacc[g] > 0.0:
-                    gmin[g] -= smooth * np.log(gacc[g])
-                    gacc[g] = -gacc[g]
-        for q in range(n_rel):
-            k = int(rel[q])
-            ck = 0.0
-            wk = 0.0
-            for side in range(2):
-                ex = ex_a[k] if side == 0 else ex_b[k]
-                g = grp_a[k] if side == 0 else grp_b[k]
-                mg = gmin[g]
-                if ex > 0.0 and mg < 0.0:
-                    sg = ex / (-gacc[g]) * (sw_a[k] if side == 0 else sw_b[k])  # a_G dM_G/dg_k
-                    ck += sg * mg
-                    wk += sg
-                    e_grp += 0.5 * sg * kn * mg * mg  # (a group's shares sum to a_G)
-            cvec[k] = ck  # the pair's force is -kn ck along its normal
-            w[k] = wk
-            e_off += wk * p_fn[k]  # ramp-out work, by the pair's shares
-    else:
-        for q in range(n_rel):
-            k = int(rel[q])
-            if gacc[grp_a[k]] == k:
-                w[k] += sw_a[k]
-            if gacc[grp_b[k]] == k:
-                w[k] += sw_b[k]
-        for k in range(n_p):
-            cvec[k] = geff[k]
-            e_off += w[k] * p_fn[k]  # ramp-out work of the group terms this pair carries
+    ramping = use_groups and off_weight != off_weight_prev
+    n_g = g_start.shape[0] - 1 if use_groups else 0
+    for g in prange(n_g):
+        lo = g_start[g]
+        hi = g_start[g + 1]
+        gm = np.inf
+        q_min = -1
+        for q in range(lo, hi):
+            ge = geff[g_ent[q] >> 1]
+            if (ge < cut or ramping) and ge < gm:  # (ties: the first, the lowest pair index)
+                gm = ge
+                q_min = q
+        if q_min < 0:
+            continue  # no pair of this group can act
+        eg = 0.0
+        if soft:
+            inv = 1.0 / smooth
+            acc = 0.0
+            for q in range(lo, hi):
+                e = g_ent[q]
+                ge = geff[e >> 1]
+                ex = 0.0
+                if ge < cut or ramping:
+                    dd = (ge - gm) * inv
+                    if dd < _SM_CUT:
+                        ex = np.exp(-dd)
+                slots[e, 0] = ex
+                acc += ex
+            mg = gm - smooth * np.log(acc)
+            for q in range(lo, hi):
+                e = g_ent[q]
+                k = e >> 1
+                if mg < 0.0:
+                    sg = slots[e, 0] / acc * (sw_b[k] if e & 1 else sw_a[k])  # a_G dM_G/dg_k
+                    eg += 0.5 * sg * kn * mg * mg  # (a group's shares sum to a_G)
+                else:
+                    sg = 0.0
+                slots[e, 0] = sg
+                slots[e, 1] = sg * mg
+        else:
+            for q in range(lo, hi):
+                e = g_ent[q]
+                slots[e, 0] = (sw_b[e >> 1] if e & 1 else sw_a[e >> 1]) if q == q_min else 0.0
+                slots[e, 1] = 0.0
+        e_grp += eg
     # --- pass 3: forces of the pairs that minimise a group and penetrate
     e_el = 0.0
     e_damp = 0.0
@@ -787,7 +767,24 @@ def _pair_forces(
     for k in prange(n_p):
         qe = 0.0
         qd = 0.0
-        if w[k] == 0.0 or cvec[k] >= 0.0:  # (hard: cvec = geff)
+        qf = 0.0
+        ck = geff[k]
+        if use_groups:
+            if geff[k] < cut or ramping:  # (both groups' slots written in pass 2)
+                wk = slots[2 * k, 0] + slots[2 * k + 1, 0]
+                if soft:
+                    ck = slots[2 * k, 1] + slots[2 * k + 1, 1]
+                e_off += wk * p_fn[k]  # ramp-out work, by the pair's shares (or group weights)
+            else:
+                wk = 0.0
+            w[k] = wk
+        else:
+            e_off += w[k] * p_fn[k]  # (node rules: weight 1 or 0)
+        cvec[k] = ck
+        if w[k] == 0.0 or ck >= 0.0:  # (hard: cvec = geff)
+            if (p_fn[k] == 0.0 and p_fd[k] == 0.0 and not slip[k] and ut[k, 0] == 0.0 and ut[k, 1] == 0.0
+                    and ut[k, 2] == 0.0 and p_ft[k, 0] == 0.0 and p_ft[k, 1] == 0.0 and p_ft[k, 2] == 0.0):
+                continue  # nothing to reset (most pairs apart: no stores)
             qf = 0.5 * kt * (ut[k, 0] ** 2 + ut[k, 1] ** 2 + ut[k, 2] ** 2)  # stick spring released
             p_fn[k] = 0.0
             p_fd[k] = 0.0
@@ -872,7 +869,7 @@ def _pair_forces(
     return e_el + e_grp, e_damp, e_fric, e_off
 
 
-#: :func:`_pair_forces` with passes 1 and 3 over numba threads (``prange``): the same results.
+#: :func:`_pair_forces` with its three passes over numba threads (``prange``): the same results.
 _pair_forces_par = parallel_twin(_pair_forces, "_pair_forces_par")
 
 
@@ -1037,6 +1034,34 @@ def _pair_groups(pairs, elem_chain, n_chain):
     """
     parts = np.zeros(2, np.int64)
     return _pair_groups_parts(pairs, elem_chain, parts, False)
+
+
+@njit(cache=True)
+def _group_ends(grp_a, grp_b, n_grp):
+    """Each group's pair ends, for the pair kernel's group-by-group pass (counting sort, O(P)).
+
+    Returns ``(g_start (n_grp + 1,), g_ent (2 P,))``: the ends of group g are
+    ``g_ent[g_start[g]:g_start[g + 1]]``, in ascending pair index, coded ``2 k`` (side a of pair k,
+    group ``grp_a[k]``) and ``2 k + 1`` (side b, ``grp_b[k]``); the pair kernel's slots use the
+    same codes.
+    """
+    n_p = grp_a.shape[0]
+    start = np.zeros(n_grp + 1, np.int64)
+    for k in range(n_p):
+        start[grp_a[k] + 1] += 1
+        start[grp_b[k] + 1] += 1
+    for g in range(n_grp):
+        start[g + 1] += start[g]
+    fill = start[:-1].copy()
+    ent = np.empty(2 * n_p, np.int64)
+    for k in range(n_p):
+        ga = grp_a[k]
+        ent[fill[ga]] = 2 * k
+        fill[ga] += 1
+        gb = grp_b[k]
+        ent[fill[gb]] = 2 * k + 1
+        fill[gb] += 1
+    return start, ent
 
 
 @njit(cache=True)
