@@ -76,6 +76,9 @@ logger = logging.getLogger(__name__)
 _OVERCLOSURE_MODES = ("report", "keep", "ramp")
 #: default soft-minimum width of a group, as a fraction of the median element contact radius (BeamContact smoothing_m)
 _SMOOTHING_RADII = 0.01
+#: element count from which the default (``parallel=None``) runs the contact kernels on numba threads
+#: (when numba has more than one): 3 mm ring-spun yarn at 20 % strain, 2 free cores, 50 against 88 ms per step
+PARALLEL_MIN_ELEMENTS = 2000
 #: element count from which ``parallel=True`` also runs the pair-list rebuild over threads
 #: (below it the threads' start-up outweighs the search; same list either way)
 PARALLEL_REBUILD_MIN_ELEMENTS = 2_000
@@ -338,13 +341,13 @@ class BeamContact:
         kept stress-free is offset for it). It lets more pairs act, which costs: see
         ``docs/solver.md``.
     parallel : bool, optional
-        Run the pair kernel on numba threads (same results). Default: serial. 3 mm ring-spun
-        yarn (57,537 elements, 468,639 pairs, ``pairing="groups"``; ``benchmarks/bench_contact.py
-        --tables P``): with both cores free 12.8 ms wall against 19.6 ms serial (pass 1 alone 3.5
-        against 7.7 ms; the group minima of pass 2, ~7 ms, stay serial); with another process on
-        the machine 24.6 against 17.9 ms, as OpenMP's spinning idle thread takes the core from
-        the serial part (18.4 ms with ``OMP_WAIT_POLICY=passive``). (An earlier note measured
-        27.6 ms CPU / ~21 ms wall against 18.4 ms serial on "2 idle cores".)
+        Run the pair kernel (all three passes) on numba threads: the same forces, bit for bit.
+        Default (None): threads for models of at least ``PARALLEL_MIN_ELEMENTS`` elements when
+        numba has two threads or more, else serial. 3 mm ring-spun yarn at 20 % strain (57,537
+        elements, 516,000 pairs, 2 free cores): pair kernel 26 against 54 ms, whole step 50
+        against 88 ms. With another process keeping a core busy the threads lose a little with
+        ``OMP_WAIT_POLICY=PASSIVE`` (82 against 77 ms per step; the command-line tools set it)
+        and much with OpenMP's spinning default (105 ms).
     parallel_rebuild : bool, optional
         Run the pair-list rebuild on numba threads (the same list, bit for bit), from
         ``PARALLEL_REBUILD_MIN_ELEMENTS`` elements. Default: as ``parallel``. With both cores
@@ -422,7 +425,12 @@ class BeamContact:
         """Set up arrays, stiffness and the first pair list; detect initial overclosures."""
         a = system_arrays(system)
         self._el = a["elements"]
-        self._par = bool(self.parallel)  # None: serial (see the class docstring)
+        if self.parallel is None:  # threads where they pay: a large model and a second thread
+            import numba
+
+            self._par = self._el.shape[0] >= PARALLEL_MIN_ELEMENTS and numba.get_num_threads() > 1
+        else:
+            self._par = self.parallel
         par_rb = self._par if self.parallel_rebuild is None else self.parallel_rebuild
         self._par_rebuild = par_rb and self._el.shape[0] >= PARALLEL_REBUILD_MIN_ELEMENTS
         self._r = contact_radii(a["radius"], a["chain"], self.contact_radius)

@@ -358,12 +358,17 @@ class ContactConfig:
         and one partner fibre, which shares a line contact smoothly among its near-equal pairs
         (``smoothing_m`` of :class:`solver.BeamContact`). Default (none): 1 % of the median fibre
         radius; 0: the hard minimum (the energy balance of dense, dynamic yarns then drifts).
-    threads : {"serial", "rebuild", "parallel"}
-        Numba threads for contact: none (default), the pair-list rebuild only (the same list;
-        1.7-1.9x faster with two free cores, slower when another process keeps a core busy), or
-        the rebuild and the pair forces (the same forces; 1.5x with two free cores)
-        (``BeamContact(parallel=..., parallel_rebuild=...)``). Independent of ``[solver]
-        threads`` (the beams).
+    threads : {"auto", "serial", "rebuild", "parallel"}
+        Numba threads for contact: ``"auto"`` (default) as ``"parallel"`` for models of at least
+        ``solver.contact.PARALLEL_MIN_ELEMENTS`` (2,000) elements when numba has two threads or
+        more, else serial; ``"serial"``: none; ``"rebuild"``: the pair-list rebuild only (the same
+        list); ``"parallel"``: the rebuild and the pair forces (the same forces and trajectory,
+        bit for bit). 3 mm ring-spun yarn at 20 % strain: 50 ms per step with both cores free
+        against 88 ms serial; with another process keeping a core busy 82 against 77 ms
+        (``OMP_WAIT_POLICY=PASSIVE``, which the command-line tools set unless it is set; 105 ms
+        with OpenMP's spinning default). ``BeamContact(parallel=..., parallel_rebuild=...)``;
+        independent of ``[solver] threads`` (the beams). Sweeps give each worker its share of
+        the cores.
     """
 
     friction: float = 0.3
@@ -372,7 +377,7 @@ class ContactConfig:
     skin_um: float | None = None
     pairing: str = "groups"
     smoothing_um: float | None = None
-    threads: str = "serial"
+    threads: str = "auto"
 
     def __post_init__(self) -> None:
         _num("contact", "skin_um", self.skin_um, lo=0, lo_open=True, unit="μm", allow_none=True)
@@ -381,7 +386,7 @@ class ContactConfig:
         _num("contact", "penalty_scale", self.penalty_scale, lo=0, lo_open=True)
         _choice("contact", "overclosure", self.overclosure, ("keep", "report", "ramp"))
         _choice("contact", "pairing", self.pairing, ("groups", "nodes"))
-        _choice("contact", "threads", self.threads, ("serial", "rebuild", "parallel"))
+        _choice("contact", "threads", self.threads, ("auto", "serial", "rebuild", "parallel"))
 
 
 @dataclass(frozen=True)

@@ -68,10 +68,15 @@ def expand_grid(scene: Scene, grid: dict[str, tuple] | None = None) -> list[tupl
     return tasks
 
 
-def _run_one(scene: Scene, out_dir: str, resume: bool):
-    """Worker side of one task (module-level so dask can pickle it)."""
+def _run_one(scene: Scene, out_dir: str, resume: bool, n_threads: int | None = None):
+    """Worker side of one task (module-level so dask can pickle it). ``n_threads``: numba
+    threads for this task (a local cluster's share of the cores per worker; None: numba's)."""
     from .scenes import run_scene
 
+    if n_threads is not None:
+        import numba
+
+        numba.set_num_threads(max(1, min(int(n_threads), numba.config.NUMBA_NUM_THREADS)))
     return run_scene(scene, out_dir, resume=resume)
 
 
@@ -149,7 +154,10 @@ def run_tasks(
         client = Client(cluster)
         logger.info("sweep of %d tasks on a LocalCluster of %d workers", len(jobs), n_workers)
     try:
-        futs = {client.submit(_run_one, sc, sub, rs, pure=False, key=f"scene-{lab}-{os.getpid()}"): lab
+        # each local worker gets its share of the cores for its numba threads (2 workers on 2
+        # cores: 1 each, no oversubscription); a user's cluster keeps its own settings
+        n_thr = None if scheduler else max(1, (os.cpu_count() or 1) // n_workers)
+        futs = {client.submit(_run_one, sc, sub, rs, n_thr, pure=False, key=f"scene-{lab}-{os.getpid()}"): lab
                 for lab, sc, sub, rs in jobs}
         done = 0
         for fut in as_completed(futs):

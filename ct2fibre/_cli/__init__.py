@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import sys
 
 from .._shared.errors import InputError
@@ -62,6 +63,11 @@ def build_parser(prog: str = "ct2fibre") -> argparse.ArgumentParser:
 def run_parser(parser: argparse.ArgumentParser, argv: list[str] | None) -> int:
     """Parse ``argv``, run the chosen subcommand and map bad input to exit status 2."""
     args = parser.parse_args(argv)
+    # idle OpenMP threads sleep instead of spinning: with another process on the machine a
+    # spinning thread takes a core from the serial parts (contact kernels on a 3 mm yarn with
+    # one core busy: 105 ms per step, 82 ms passive, 77 ms serial; both cores free: equal).
+    # Read when numba first starts its threads, i.e. after this; a user's setting wins.
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     logging.basicConfig(
         level=[logging.WARNING, logging.INFO, logging.DEBUG][min(args.verbose, 2)],
         format="%(levelname)s %(name)s: %(message)s",

@@ -65,8 +65,10 @@ def contact_providers(scene: Scene, t_end_s: float = 1.0) -> list:
     # default "groups": a continuous contact potential, so the energy balance closes for kinked,
     # nearly parallel tracked fibres (the node rules switch contacts at depth there)
     kw = {"friction": c.friction, "penalty_scale": c.penalty_scale, "overclosure": c.overclosure,
-          "pairing": c.pairing, "parallel": c.threads == "parallel",
-          "parallel_rebuild": c.threads in ("rebuild", "parallel")}
+          "pairing": c.pairing}
+    if c.threads != "auto":  # (auto: BeamContact's default, threads for large models)
+        kw["parallel"] = c.threads == "parallel"
+        kw["parallel_rebuild"] = c.threads in ("rebuild", "parallel")
     if c.skin_um is not None:
         kw["skin_m"] = c.skin_um * 1e-6
     if c.smoothing_um is not None:

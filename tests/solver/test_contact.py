@@ -550,7 +550,7 @@ def test_parallel_rebuild_gives_the_serial_pair_list(pairing):
     x, el = random_bundle(120, 20, seed=9)  # 2,400 elements: the threaded rebuild
     lists = []
     for par in (False, True):
-        c = BeamContact(friction=0.3, parallel_rebuild=par, pairing=pairing)
+        c = BeamContact(friction=0.3, parallel=False, parallel_rebuild=par, pairing=pairing)
         c.prepare(make_system(x, el), np.full(len(x), 1e-10))
         assert c._par_rebuild == par and not c._par
         y = x + np.random.default_rng(1).normal(scale=1e-6, size=x.shape)
@@ -590,3 +590,22 @@ def test_oversize_elements_among_axial_ones_match_brute_force(n_across):
             got = K._build_pairs_gaps(*args, 2, 7, par, 12, 2, frac)
             assert np.array_equal(got[0], ref)
             _same_list(got, K._build_pairs_gaps(*args, 2, 1, False, 12, 2, 0.0))
+
+
+def test_default_threads_for_large_models_only(monkeypatch):
+    """parallel=None: threads from PARALLEL_MIN_ELEMENTS elements if numba has two or more."""
+    import numba
+
+    import solver.contact as C
+
+    x, el = random_bundle(120, 20, seed=9)  # 2,400 elements
+    xs, els = random_bundle(10, 20, seed=9)  # 200
+    for n_thr in (1, 2):
+        monkeypatch.setattr(numba, "get_num_threads", lambda n=n_thr: n)
+        big = BeamContact(friction=0.3)
+        big.prepare(make_system(x, el), np.full(len(x), 1e-10))
+        small = BeamContact(friction=0.3)
+        small.prepare(make_system(xs, els), np.full(len(xs), 1e-10))
+        assert len(el) >= C.PARALLEL_MIN_ELEMENTS > len(els)
+        assert big._par == (n_thr > 1) and big._par_rebuild == (n_thr > 1)
+        assert not small._par and not small._par_rebuild

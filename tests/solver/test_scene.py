@@ -83,7 +83,7 @@ def test_examples_validate(examples):
         ({"output": {"frames": 2.5}}, "[output] frames must be an integer"),
         ({"contact": {"friction": -1}}, "[contact] friction must be ≥ 0"),
         ({"contact": {"pairing": "edges"}}, "[contact] pairing = 'edges' is not allowed; use one of: 'groups', 'nodes'"),
-        ({"contact": {"threads": "auto"}}, "[contact] threads = 'auto' is not allowed; use one of: 'serial', 'rebuild'"),
+        ({"contact": {"threads": "gpu"}}, "[contact] threads = 'gpu' is not allowed; use one of: 'auto', 'serial'"),
         ({"material": {"name": "steel"}}, "[material] name = 'steel' is not allowed; use one of: 'PET', 'carbon'"),
         ({"material": {"E1_Pa": 0}}, "[material] E1_Pa must be > 0"),
         ({"geometry": {"helix": {"n_fibres": 0}}}, "[geometry.helix] n_fibres must be ≥ 1"),
@@ -163,4 +163,7 @@ def test_contact_threads_key_reaches_the_contact_provider():
     for threads, par, par_rb in (("serial", False, False), ("rebuild", False, True), ("parallel", True, True)):
         (prov,) = contact_providers(scene_from_dict({"geometry": {"helix": {}}, "contact": {"threads": threads}}), 1.0)
         assert (prov.parallel, prov.parallel_rebuild) == (par, par_rb)
-    assert scene_from_dict({"geometry": {"helix": {}}, "contact": {}}).contact.threads == "serial"
+    sc = scene_from_dict({"geometry": {"helix": {}}, "contact": {}})
+    assert sc.contact.threads == "auto"
+    (prov,) = contact_providers(sc, 1.0)  # auto: BeamContact decides by model size (test_contact)
+    assert (prov.parallel, prov.parallel_rebuild) == (None, None)
