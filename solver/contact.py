@@ -22,6 +22,16 @@ Model
   the dynamic run, not the stretch, uses the skin; ``bench_yarn_tension.py``.) Each step, a pair whose bound
   ``sigma (g_ref + R) - R - rho_i - rho_j`` from its gap at the build is still
   positive is skipped without a closest-point computation (it cannot act).
+* Partial rebuilds: the test runs per element on skin credits ``c_e`` (every pair missing
+  from the list had a gap above ``c_i + c_j`` at the build; a full build gives ``skin / 2``):
+  the list holds while every margin ``sigma c_e + (sigma - 1) r_e - rho_e`` is positive. When
+  one runs out, only the elements whose margin fell below a quarter of the skin (and every
+  oversize element) are searched again, if they are at most a tenth of all; the others keep
+  their pairs and their margins as credits (:func:`solver._kernels.contact._credit_margins`),
+  else the list is rebuilt in full. A few fast fibres (a stretched yarn's largest residuals)
+  then cost a search of their own elements instead of all. Same forces as full rebuilds.
+  3 mm ring-spun yarn at 20 % strain, 150 steps: 14 of 17 rebuilds partial (~2,300 of 57,537
+  elements searched), broad phase 19.3 -> 12.3 ms per step serial, 15.6 -> 10.2 with threads.
 * Narrow phase: closest points of the two centreline segments (robust for
   parallel and crossing segments), gap ``g = d - r_i - r_j`` with one contact
   radius per fibre chain (:func:`contact_radii`).
@@ -76,6 +86,11 @@ logger = logging.getLogger(__name__)
 _OVERCLOSURE_MODES = ("report", "keep", "ramp")
 #: default soft-minimum width of a group, as a fraction of the median element contact radius (BeamContact smoothing_m)
 _SMOOTHING_RADII = 0.01
+#: a partial rebuild searches again the elements whose skin margin fell below this fraction of the
+#: skin (with every oversize element) and keeps the other pairs; ...
+_PARTIAL_MARGIN = 0.25
+#: ... unless more than this share of the elements would be searched: then a full rebuild
+_PARTIAL_MAX_SHARE = 0.1
 #: element count from which the default (``parallel=None``) runs the contact kernels on numba threads
 #: (when numba has more than one): 3 mm ring-spun yarn at 20 % strain, 2 free cores, 50 against 88 ms per step
 PARALLEL_MIN_ELEMENTS = 2000
@@ -458,6 +473,7 @@ class BeamContact:
         pos = m[m > 0]
         self._m_min = float(pos.min()) if pos.size else 0.0
         self.n_rebuilds = 0
+        self.n_partial_rebuilds = 0
         self.search_time_s = 0.0
         self.force_time_s = 0.0
         self._e_el = 0.0
@@ -471,6 +487,8 @@ class BeamContact:
         self._disp_el = np.zeros(self._el.shape[0])  # largest node residual per element [m] (skin test)
         self._sigma = 1.0  # smallest singular value of the skin test's affine map
         self._mom = np.zeros((6, 3))  # scratch of the skin test
+        self._credit = np.full(self._el.shape[0], 0.5 * self._skin)  # skin credits (_credit_margins) [m]
+        self._margin = np.zeros(self._el.shape[0])  # skin margins now [m]
         self._r_hi = 2.0 * float(self._r.max()) if self._r.size else 0.0
         self._r_lo = 2.0 * float(self._r.min()) if self._r.size else 0.0
         self._alloc(0)
@@ -539,16 +557,17 @@ class BeamContact:
             e_d -= 0.5 * float(dt) * _k._power(self._legacy_nodes[0], v)
             e_f -= 0.5 * float(dt) * _k._power(self._legacy_nodes[1], v)
             self._legacy_nodes = None
-        bound, self._sigma = _k._affine_skin_test(x, self._x_ref, self._xc, self._minv, self._skin,
-                                                  self._r_hi, self._r_lo, self._el, self._node_disp,
-                                                  self._disp_el, self._mom)
-        if bound <= _k._SKIN_TOL * self._skin:
+        _, self._sigma = _k._affine_skin_test(x, self._x_ref, self._xc, self._minv, self._skin,
+                                              self._r_hi, self._r_lo, self._el, self._node_disp,
+                                              self._disp_el, self._mom)
+        least = _k._credit_margins(self._credit, self._r, self._disp_el, self._sigma, self._margin)
+        if 2.0 * least <= _k._SKIN_TOL * self._skin:
             # the last step's second half of damping and friction work, before its pairs go
             pd, pf = _k._pending_work(self._el, self._pairs, v, self._p_fd, self._p_ft, self._p_n,
                                       self._p_s, self._p_t, float(dt))
             e_d += pd
             e_f += pf
-            self._rebuild(x)
+            self._rebuild(x, partial=True)
         t1 = time.perf_counter()
         if self.overclosure == "ramp":
             w = _smooth_weight(float(t), self.overclosure_ramp_s)
@@ -660,7 +679,8 @@ class BeamContact:
                 "e_damp": self._e_damp, "e_fric": self._e_fric, "e_off": self._e_off,
                 "w_prev": self._w_prev, "n_rebuilds": self.n_rebuilds,
                 "p_fd": self._p_fd.copy(), "p_ft": self._p_ft.copy(), "p_n": self._p_n.copy(),
-                "p_s": self._p_s.copy(), "p_t": self._p_t.copy()}
+                "p_s": self._p_s.copy(), "p_t": self._p_t.copy(), "credit": self._credit.copy(),
+                "n_partial_rebuilds": self.n_partial_rebuilds}
 
     def set_state(self, d: dict) -> None:
         """Restore :meth:`get_state` output (after :meth:`prepare` on the same system)."""
@@ -681,6 +701,12 @@ class BeamContact:
         self._e_off = float(d["e_off"])
         self._w_prev = float(d["w_prev"])
         self.n_rebuilds = int(d["n_rebuilds"])
+        self.n_partial_rebuilds = int(d.get("n_partial_rebuilds", 0))
+        # skin credits (checkpoints from before partial rebuilds: lists from full builds, skin / 2)
+        credit = np.asarray(d.get("credit", np.full(self._el.shape[0], 0.5 * self._skin)), np.float64)
+        if credit.shape != self._credit.shape:
+            raise _input_error(f"state 'credit' has shape {credit.shape}, expected {self._credit.shape}")
+        self._credit[:] = credit
         if "p_fd" in d:  # the last step's forces: the second half of their work is still to book
             for key in ("p_fd", "p_ft", "p_n", "p_s", "p_t"):
                 getattr(self, "_" + key)[:] = d[key]
@@ -751,7 +777,25 @@ class BeamContact:
             a.fill(fill)
         return a
 
-    def _rebuild(self, x: np.ndarray) -> None:
+    def _rebuild(self, x: np.ndarray, partial: bool = False) -> None:
+        """New pair list at ``x``: full, or (``partial``, margins of this step's skin test in
+        ``self._margin``) only the pairs of the elements whose margin ran low searched again."""
+        if partial:
+            lim = _PARTIAL_MARGIN * self._skin
+            hot = self._margin < lim
+            if hot.sum() > _PARTIAL_MAX_SHARE * hot.size and self._sigma == 1.0:
+                # the test kept a translation (a few fast fibres set the largest residual): the
+                # least-squares affine map may leave far fewer elements short of margin
+                margin = np.empty_like(self._margin)
+                disp_el = np.empty_like(self._disp_el)
+                _k._fit_margins(x, self._x_ref, self._xc, self._minv, self._credit, self._r, self._el,
+                                self._node_disp, disp_el, margin, self._mom)
+                hot_fit = margin < lim
+                if hot_fit.sum() < hot.sum():
+                    hot, self._margin = hot_fit, margin
+            if hot.sum() <= _PARTIAL_MAX_SHARE * hot.size:
+                self._partial_rebuild(x, hot)
+                return
         if self._par_rebuild:  # the same list as the serial search
             import numba
 
@@ -762,6 +806,27 @@ class BeamContact:
         else:
             new, g_ref = _k._build_pairs_gaps(x, self._el, self._r, self._skin, self._fibre, self._s_lo,
                                               self._s_hi, self.exclusion_radii)
+        self._credit[:] = 0.5 * self._skin
+        self._install(new, g_ref, x)
+
+    def _partial_rebuild(self, x: np.ndarray, hot: np.ndarray) -> None:
+        """Search again from the ``hot`` elements only; keep the other elements' pairs.
+
+        The elements not searched keep their margins as credits: a pair of two of them missing
+        from the list has a gap above the sum of its margins now (:func:`_k._credit_margins`),
+        so the list stays a valid Verlet list with the build at ``x``; the searched ones (and
+        every oversize element, which the search marks) get the full ``skin / 2`` again.
+        """
+        new_p, new_g = _k._hot_pairs_gaps(x, self._el, self._r, self._skin, self._fibre, self._s_lo, self._s_hi,
+                                          self.exclusion_radii, hot, self._par_rebuild)  # (marks oversize hot)
+        new, g_ref = _k._merge_partial(self._pairs, hot, new_p, new_g, x, self._el, self._r, self._par_rebuild)
+        np.minimum(self._margin, 0.5 * self._skin, out=self._credit)
+        self._credit[hot] = 0.5 * self._skin
+        self.n_partial_rebuilds += 1
+        self._install(new, g_ref, x)
+
+    def _install(self, new: np.ndarray, g_ref: np.ndarray, x: np.ndarray) -> None:
+        """Make ``new`` (gaps ``g_ref`` at ``x``) the pair list, carrying the friction history over."""
         old, ut, slip, off = self._pairs, self._ut, self._slip, self._off
         self._pairs = new
         self._alloc(new.shape[0], history_fill=False)  # (the transfer writes every pair's history)

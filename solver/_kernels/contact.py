@@ -37,7 +37,7 @@ from ct2fibre._shared._segment_kernels import segment_closest_params as _closest
 from ct2fibre._shared._segment_kernels import segment_pair_distance as _segment_pair_distance
 
 from ._twin import parallel_twin
-from .contact_broad import _build_pairs, _build_pairs_gaps  # noqa: F401  (the broad phase, re-exported)
+from .contact_broad import _build_pairs, _build_pairs_gaps, _hot_pairs_gaps  # noqa: F401  (the broad phase, re-exported)
 
 
 @njit(cache=True)
@@ -257,6 +257,43 @@ _SKIN_TOL = 1e-9  # the skin bound must exceed this fraction of the skin (round-
 
 
 @njit(cache=True)
+def _lsq_map(x, x_ref, xc, minv, mom, at, b):
+    """Least-squares affine fit ``u = (x_ref - xc) at + b`` of the node displacements since the
+    build into ``at`` (3, 3), ``b`` (3,); ``mom`` (6, 3) receives :func:`_displacement_moments`.
+    Returns ``(largest |u|^2 [m^2], sigma)``, sigma the smallest singular value of ``I + at^T``
+    (slightly lowered for the round-off of the eigenvalue)."""
+    n = x.shape[0]
+    m0 = _displacement_moments(x, x_ref, xc, mom, True)
+    for d in range(3):
+        b[d] = mom[3, d] / n if n > 0 else 0.0
+        for a in range(3):
+            acc = 0.0
+            for c in range(3):
+                acc += minv[a, c] * mom[c, d]
+            at[a, d] = acc
+    f = np.eye(3)
+    for a in range(3):
+        for d in range(3):
+            f[a, d] += at[a, d]
+    lam = np.linalg.eigvalsh(f.T @ f)
+    return m0, np.sqrt(max(lam[0], 0.0)) * (1.0 - 1e-12)
+
+
+@njit(cache=True)
+def _fit_margins(x, x_ref, xc, minv, credit, radius, elements, node_disp, disp_el, out, mom):
+    """The skin margins (:func:`_credit_margins`) for the least-squares affine map of the motion
+    (the map a stretched yarn follows; it may lose to a translation on the largest residual, set
+    by a few fast fibres, and still leave far fewer elements with low margins). Fills
+    ``node_disp``, ``disp_el`` (its residuals) and ``out``; returns its sigma."""
+    at = np.zeros((3, 3))
+    b = np.zeros(3)
+    _, sigma = _lsq_map(x, x_ref, xc, minv, mom, at, b)
+    _map_residuals(x, x_ref, xc, at, b, elements, node_disp, disp_el)
+    _credit_margins(credit, radius, disp_el, sigma, out)
+    return sigma
+
+
+@njit(cache=True)
 def _affine_skin_test(x, x_ref, xc, minv, skin, r_hi, r_lo, elements, node_disp, out_el, mom):
     """Verlet skin test relative to the best of three maps of the motion since the build.
 
@@ -304,23 +341,11 @@ def _affine_skin_test(x, x_ref, xc, minv, skin, r_hi, r_lo, elements, node_disp,
             maps_b[0, 2] = 0.0
         _map_residuals(x, x_ref, xc, maps_at[0], maps_b[0], elements, node_disp, out_el)
         return skin - 2.0 * rho, 1.0
-    m0 = _displacement_moments(x, x_ref, xc, mom, True)
+    m0, sig_aff = _lsq_map(x, x_ref, xc, minv, mom, maps_at[1], maps_b[1])
     for d in range(3):
         maps_b[0, d] = 0.5 * (mom[4, d] + mom[5, d]) if n > 0 else 0.0
-        maps_b[1, d] = mom[3, d] / n if n > 0 else 0.0
-        for a in range(3):
-            acc = 0.0
-            for c in range(3):
-                acc += minv[a, c] * mom[c, d]
-            maps_at[1, a, d] = acc
     res2 = np.zeros(2)
     _map_residual_max(x, x_ref, xc, maps_at, maps_b, res2)
-    f = np.eye(3)
-    for a in range(3):
-        for d in range(3):
-            f[a, d] += maps_at[1, a, d]
-    lam = np.linalg.eigvalsh(f.T @ f)
-    sig_aff = np.sqrt(max(lam[0], 0.0)) * (1.0 - 1e-12)  # (round-off of the eigenvalue)
     best = -np.inf
     pick = 0
     sigma = 1.0
@@ -348,24 +373,107 @@ def _pair_gaps(x, elements, radius, pairs, out_gap):
     The gap at the closest points of :func:`_closest_params`, which are exact up to
     round-off except for nearly parallel segments (``sin^2 <= _PARALLEL_SIN2``): there
     the middle of the overlap is taken, whose distance exceeds the minimum by at most
-    ``sin · (L_i + L_j)``, subtracted.
+    ``sin · (L_i + L_j)``, subtracted. (Scalar loads, no helper taking arrays: see pass 1 of
+    :func:`_pair_forces`; ``prange``: threads in ``_pair_gaps_par``, the same values.)
     """
-    for k in range(pairs.shape[0]):
+    par_tol = np.sqrt(_PARALLEL_SIN2)
+    for k in prange(pairs.shape[0]):
         i = pairs[k, 0]
         j = pairs[k, 1]
-        g = _surface_distance(x, elements, radius, i, j)
-        a = 0.0
-        e = 0.0
-        b = 0.0
-        for d in range(3):
-            u = x[elements[i, 1], d] - x[elements[i, 0], d]
-            w = x[elements[j, 1], d] - x[elements[j, 0], d]
-            a += u * u
-            e += w * w
-            b += u * w
-        if a * e - b * b <= _PARALLEL_SIN2 * a * e:
-            g -= np.sqrt(_PARALLEL_SIN2) * (np.sqrt(a) + np.sqrt(e))
+        a0 = elements[i, 0]
+        a1 = elements[i, 1]
+        b0 = elements[j, 0]
+        b1 = elements[j, 1]
+        p0x = x[a0, 0]
+        p0y = x[a0, 1]
+        p0z = x[a0, 2]
+        ux = x[a1, 0] - p0x
+        uy = x[a1, 1] - p0y
+        uz = x[a1, 2] - p0z
+        q0x = x[b0, 0]
+        q0y = x[b0, 1]
+        q0z = x[b0, 2]
+        wx = x[b1, 0] - q0x
+        wy = x[b1, 1] - q0y
+        wz = x[b1, 2] - q0z
+        s, t = _closest_params(p0x, p0y, p0z, x[a1, 0], x[a1, 1], x[a1, 2], q0x, q0y, q0z, x[b1, 0], x[b1, 1],
+                               x[b1, 2])
+        dx = (p0x + s * ux) - (q0x + t * wx)
+        dy = (p0y + s * uy) - (q0y + t * wy)
+        dz = (p0z + s * uz) - (q0z + t * wz)
+        g = np.sqrt(dx * dx + dy * dy + dz * dz) - radius[i] - radius[j]
+        aa = ux * ux + uy * uy + uz * uz
+        ee = wx * wx + wy * wy + wz * wz
+        bb = ux * wx + uy * wy + uz * wz
+        if aa * ee - bb * bb <= _PARALLEL_SIN2 * aa * ee:
+            g -= par_tol * (np.sqrt(aa) + np.sqrt(ee))
         out_gap[k] = g
+
+
+#: :func:`_pair_gaps` over numba threads (the same values).
+_pair_gaps_par = parallel_twin(_pair_gaps, "_pair_gaps_par")
+
+
+@njit(cache=True)
+def _credit_margins(credit, radius, disp_el, sigma, out):
+    """Each element's skin margin ``sigma c_e + (sigma - 1) r_e - rho_e`` [m] into ``out``; returns the least.
+
+    Invariant of the pair list (``credit`` c_e, from the last build): every pair (i, j) missing
+    from it had a gap above ``c_i + c_j`` at the build. With the skin test's map (smallest
+    singular value ``sigma``, element residuals ``rho_e = disp_el``) such a pair's gap is now at
+    least ``sigma (g0 + r_i + r_j) - r_i - r_j - rho_i - rho_j``, above the sum of the two margins:
+    no missing pair can touch while ``2 min_e margin_e > 0``. A full build sets every credit to
+    ``skin / 2`` (the test is then the plain skin test); a partial build keeps the margins as
+    the credits of the elements it does not search.
+    """
+    lo = np.inf
+    for e in range(credit.shape[0]):
+        m = sigma * credit[e] + (sigma - 1.0) * radius[e] - disp_el[e]
+        out[e] = m
+        lo = min(lo, m)
+    return lo
+
+
+@njit(cache=True)
+def _merge_partial(old_pairs, hot, hot_pairs, hot_gaps, x, elements, radius, parallel=False):
+    """The pair list after a partial build: the old pairs between two elements not ``hot`` (gaps
+    now, as :func:`_pair_gaps`) and the searched pairs of the hot ones (``hot_pairs``, their gaps),
+    merged in lexicographic order: ``(pairs (P, 2), gaps (P,))``."""
+    n_old = old_pairs.shape[0]
+    keep = np.empty(n_old, np.int64)
+    n_keep = 0
+    for k in range(n_old):
+        if not hot[old_pairs[k, 0]] and not hot[old_pairs[k, 1]]:
+            keep[n_keep] = k
+            n_keep += 1
+    kept = np.empty((n_keep, 2), np.int64)
+    for q in range(n_keep):
+        kept[q, 0] = old_pairs[keep[q], 0]
+        kept[q, 1] = old_pairs[keep[q], 1]
+    g_kept = np.empty(n_keep)
+    if parallel:
+        _pair_gaps_par(x, elements, radius, kept, g_kept)
+    else:
+        _pair_gaps(x, elements, radius, kept, g_kept)
+    n_hot = hot_pairs.shape[0]
+    out = np.empty((n_keep + n_hot, 2), np.int64)
+    gaps = np.empty(n_keep + n_hot)
+    a = 0
+    b = 0
+    for r in range(n_keep + n_hot):
+        take_a = b >= n_hot or (a < n_keep and (kept[a, 0] < hot_pairs[b, 0] or (
+            kept[a, 0] == hot_pairs[b, 0] and kept[a, 1] < hot_pairs[b, 1])))
+        if take_a:
+            out[r, 0] = kept[a, 0]
+            out[r, 1] = kept[a, 1]
+            gaps[r] = g_kept[a]
+            a += 1
+        else:
+            out[r, 0] = hot_pairs[b, 0]
+            out[r, 1] = hot_pairs[b, 1]
+            gaps[r] = hot_gaps[b]
+            b += 1
+    return out, gaps
 
 
 @njit(cache=True)

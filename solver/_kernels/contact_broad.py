@@ -212,7 +212,7 @@ def _sort_into_cells(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo, 
 
 @njit(cache=True)
 def _scan_range(q_lo, q_hi, skin, exclusion_factor, box_tol, reach, dims, cs, h_max, keys, start, sbox, sseg, sint,
-                pa, pb, pg, base, cap):
+                pa, pb, pg, base, cap, hot_pos=np.empty(0, np.int64), hot=np.empty(0, np.bool_)):
     """Pairs of the elements at sorted positions ``q_lo <= ii < q_hi`` (with partners later in that
     order, or any partner for an oversize element).
 
@@ -223,12 +223,19 @@ def _scan_range(q_lo, q_hi, skin, exclusion_factor, box_tol, reach, dims, cs, h_
     with an oversize element (a box extent above the cell sizing, ``sint[:, 4]``) from the
     oversize one (or the earlier of two), which looks at all cells within its own half extent
     plus half the largest (``h_max``). Returns the number written, or -1 if they do not fit.
+
+    With ``hot_pos`` (non-empty) the search runs from the sorted positions ``hot_pos[q_lo:q_hi]``
+    only (a partial rebuild): each finds its pairs with every partner, earlier or later in cell
+    order, except a normal partner also in ``hot`` (flags per sorted position) and earlier, which
+    finds the pair itself; every oversize element must be in ``hot`` (it finds its pairs).
     """
     n = 0
+    partial = hot_pos.shape[0] > 0
     par_tol = np.sqrt(_PARALLEL_SIN2)
     d0 = dims[0]
     d01 = dims[0] * dims[1]
-    for ii in range(q_lo, q_hi):
+    for idx in range(q_lo, q_hi):
+        ii = hot_pos[idx] if partial else idx
         ei = sint[ii, 3]
         k0 = keys[ei]
         c0 = k0 % d0
@@ -256,7 +263,7 @@ def _scan_range(q_lo, q_hi, skin, exclusion_factor, box_tol, reach, dims, cs, h_
             rx = reach
             ry = reach
             rz = reach
-            q_first = ii + 1  # each pair once: the partner later in cell order
+            q_first = 0 if partial else ii + 1  # each pair once: the partner later in cell order
         for dz in range(max(-rz, -c2), min(rz, dims[2] - 1 - c2) + 1):
             for dy in range(max(-ry, -c1), min(ry, dims[1] - 1 - c1) + 1):
                 row = (c1 + dy) * d0 + (c2 + dz) * d01
@@ -269,6 +276,8 @@ def _scan_range(q_lo, q_hi, skin, exclusion_factor, box_tol, reach, dims, cs, h_
                         continue  # inflated boxes apart
                     if sint[q, 4] != 0 and (not big or q < ii):
                         continue  # an oversize partner finds this pair (or found it: the earlier of two)
+                    if partial and (q == ii or (not big and sint[q, 4] == 0 and hot[q] and q < ii)):
+                        continue  # itself; a hot normal partner earlier in order finds the pair
                     rq = sseg[q, 6]
                     # Euclidean distance of the segments' own boxes (a lower bound of their distance;
                     # per axis the inflated boxes' gap plus both inflations r + skin / 2)
@@ -420,6 +429,22 @@ _sort_pairs_par = parallel_twin(_sort_pairs, "_sort_pairs_par")
 
 
 @njit(cache=True)
+def _search_grid(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, reach, parallel, oversize_frac):
+    """Boxes inflated by ``radius + skin / 2``, the cell grid and the search's data in cell order
+    (:func:`_sort_into_cells`): ``(cs, dims, h_max, keys, start, sbox, sseg, sint, box_tol)``."""
+    n_el = elements.shape[0]
+    lo = np.empty((n_el, 3))
+    hi = np.empty((n_el, 3))
+    h_max, x_abs = _element_boxes(x, elements, radius, skin, lo, hi)
+    h = _extent_quantile(lo, hi, h_max, oversize_frac)  # cells from the bulk of the extents
+    gmin, cs, dims = _cell_grid(lo, hi, h, reach)
+    keys, start, sbox, sseg, sint = _sort_into_cells(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi,
+                                                     lo, hi, gmin, cs, dims, reach, h, parallel)
+    box_tol = 64.0 * 2.220446049250313e-16 * x_abs  # (round-off of box corners and closest points)
+    return cs, dims, h_max, keys, start, sbox, sseg, sint, box_tol
+
+
+@njit(cache=True)
 def _build_pairs_gaps(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor, reach=2,
                       n_chunks=1, parallel=False, cap_per_el=12, n_parts=2, oversize_frac=_OVERSIZE_FRAC):
     """Candidate segment pairs whose surfaces are at most ``skin`` apart (Verlet list), with gaps.
@@ -455,14 +480,8 @@ def _build_pairs_gaps(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_h
     n_el = elements.shape[0]
     if n_el == 0:
         return np.empty((0, 2), np.int64), np.empty(0)
-    lo = np.empty((n_el, 3))
-    hi = np.empty((n_el, 3))
-    h_max, x_abs = _element_boxes(x, elements, radius, skin, lo, hi)
-    h = _extent_quantile(lo, hi, h_max, oversize_frac)  # cells from the bulk of the extents
-    gmin, cs, dims = _cell_grid(lo, hi, h, reach)
-    keys, start, sbox, sseg, sint = _sort_into_cells(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi,
-                                                     lo, hi, gmin, cs, dims, reach, h, parallel)
-    box_tol = 64.0 * 2.220446049250313e-16 * x_abs  # (round-off of box corners and closest points)
+    cs, dims, h_max, keys, start, sbox, sseg, sint, box_tol = _search_grid(
+        x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, reach, parallel, oversize_frac)
     nc = max(1, min(n_chunks, n_el))
     bounds = np.empty(nc + 1, np.int64)
     for c in range(nc + 1):
@@ -525,3 +544,49 @@ def _build_pairs_gaps(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_h
 def _build_pairs(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor):
     """The pairs of :func:`_build_pairs_gaps` alone: (P, 2) int64, sorted lexicographically."""
     return _build_pairs_gaps(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor)[0]
+
+
+@njit(cache=True)
+def _hot_pairs_gaps(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor, hot, parallel=False,
+                    reach=2, oversize_frac=_OVERSIZE_FRAC):
+    """The pairs of :func:`_build_pairs_gaps` that involve a hot element (a partial rebuild).
+
+    ``hot`` (E,) bool: the elements to search from; on return every oversize element is marked
+    too (it owns its pairs in the search, so it is searched whenever any partner could be).
+    The grid is built as for the full list; the search runs only from the hot elements, to every
+    partner within the skin. Returns ``(pairs (P_hot, 2), gaps (P_hot,))`` sorted as the full list:
+    exactly the full list's pairs with a hot element, with the same gaps. ``parallel``: the
+    grid's data gathered over numba threads (the search itself is serial: few elements).
+    """
+    n_el = elements.shape[0]
+    if n_el == 0:
+        return np.empty((0, 2), np.int64), np.empty(0)
+    cs, dims, h_max, keys, start, sbox, sseg, sint, box_tol = _search_grid(
+        x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, reach, parallel, oversize_frac)
+    flag = np.zeros(n_el, np.bool_)  # per sorted position
+    n_hot = 0
+    for q in range(n_el):
+        if sint[q, 4] != 0:
+            hot[sint[q, 3]] = True
+        if hot[sint[q, 3]]:
+            flag[q] = True
+            n_hot += 1
+    hot_pos = np.empty(n_hot, np.int64)
+    m = 0
+    for q in range(n_el):
+        if flag[q]:
+            hot_pos[m] = q
+            m += 1
+    cap = 24 * n_hot + 16
+    while True:
+        pa = np.empty(cap, np.int64)
+        pb = np.empty(cap, np.int64)
+        pg = np.empty(cap)
+        n = _scan_range(0, n_hot, skin, exclusion_factor, box_tol, reach, dims, cs, h_max, keys, start, sbox, sseg,
+                        sint, pa, pb, pg, 0, cap, hot_pos, flag) if n_hot > 0 else 0
+        if n >= 0:
+            break
+        cap *= 2
+    parts = np.zeros(2, np.int64)
+    parts[1] = n_el
+    return _sort_pairs(parts, np.zeros(1, np.int64), np.full(1, n, np.int64), pa, pb, pg, n_el)

@@ -609,3 +609,85 @@ def test_default_threads_for_large_models_only(monkeypatch):
         assert len(el) >= C.PARALLEL_MIN_ELEMENTS > len(els)
         assert big._par == (n_thr > 1) and big._par_rebuild == (n_thr > 1)
         assert not small._par and not small._par_rebuild
+
+
+# ---------------------------------------------------------------- partial rebuilds
+@pytest.mark.parametrize("n_across", [0, 4])
+def test_hot_search_gives_the_full_lists_pairs_of_hot_elements(n_across):
+    """The partial rebuild's search from a subset of elements finds exactly the full list's pairs
+    that involve one of them, in the same order and with the same gaps; oversize elements
+    (transverse ones here) are always searched."""
+    x, el = random_bundle(30, 20, seed=11, spread=20e-6)
+    if n_across:
+        x, el = _with_transverse(x, el, n_across, seed=n_across)
+    args = _broad_args(x, el, 4e-6)
+    full = K._build_pairs_gaps(*args)
+    rng = np.random.default_rng(4)
+    for share in (0.0, 0.02, 0.3, 1.0):
+        for par in (False, True):
+            hot = rng.random(len(el)) < share
+            asked = hot.copy()
+            got = K._hot_pairs_gaps(*args, hot, par)
+            assert np.all(hot[asked])  # the asked ones stay marked
+            if n_across:
+                assert np.all(hot[len(el) - n_across:])  # the oversize ones are added
+            sel = hot[full[0][:, 0]] | hot[full[0][:, 1]]
+            _same_list(got, (full[0][sel], full[1][sel]))
+
+
+def _fast_fibres_motion(x0, el, n_fast, seed):
+    """Per step: slow random drift of every node plus a few whole fibres sweeping fast sideways
+    through the bundle (as the fibres that set the largest residual in a stretched yarn)."""
+    rng = np.random.default_rng(seed)
+    fib = np.repeat(np.arange(len(el) // 12), 13)[: len(x0)]  # random_bundle(.., 12): 13 nodes each
+    fast = np.isin(fib, rng.choice(fib.max() + 1, n_fast, replace=False))
+    drift = rng.normal(size=x0.shape)
+    dirs = rng.normal(size=(fib.max() + 1, 3)) * [1, 1, 0.2]
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+
+    def at(step):
+        x = x0 + drift * 0.01e-6 * step
+        x[fast] += dirs[fib[fast]] * 0.6e-6 * step
+        return x
+    return at, fast
+
+
+def test_partial_rebuilds_hold_every_contact_and_give_the_full_rebuilds_forces(monkeypatch):
+    """Fast fibres use the skin up in a few steps while the rest barely moves: the list is then
+    rebuilt partially (only the elements short of margin searched again). At every step every
+    pair in contact is listed, every pair missing from the list had a gap above the sum of its
+    elements' credits at the build (the invariant the skin test relies on), and the forces
+    equal those of a contact that always rebuilds in full."""
+    import solver.contact as C
+
+    x0, el = random_bundle(24, 12, seed=6, length=150e-6, spread=14e-6)
+    skin = 3e-6
+    a = system_arrays(make_system(x0, el))
+    at, fast = _fast_fibres_motion(x0, el, 2, seed=6)
+    full_only = _bundle_contact(x0, el, skin)
+    c = _bundle_contact(x0, el, skin)
+    v = np.zeros_like(x0)
+    n_touch = 0
+    for step in range(1, 61):
+        x = at(step)
+        f = np.zeros_like(x0)
+        c.add_forces(0.0, 1e-9, x, v, f, v)
+        with monkeypatch.context() as m:
+            m.setattr(C, "_PARTIAL_MAX_SHARE", -1.0)  # never partial
+            f_full = np.zeros_like(x0)
+            full_only.add_forces(0.0, 1e-9, x, v, f_full, v)
+        np.testing.assert_allclose(f, f_full, rtol=0, atol=1e-12 * max(np.abs(f_full).max(), 1e-30))
+        keys = set(map(tuple, c.pairs))
+        touching = _all_touching(x, a)
+        n_touch += len(touching)
+        assert all(tuple(p) in keys for p in touching), step
+        # the invariant at the build: missing pairs had gaps above c_i + c_j
+        allp = K._brute_force_pairs(c._x_ref, a["elements"], c._r, skin, a["fibre"], a["s_lo"], a["s_hi"], 2.0)
+        missing = np.array([p for p in map(tuple, allp) if p not in keys], np.int64).reshape(-1, 2)
+        if len(missing):
+            g = np.zeros(len(missing))
+            K._pair_gaps(c._x_ref, a["elements"], c._r, missing, g)
+            assert np.all(g > c._credit[missing[:, 0]] + c._credit[missing[:, 1]] - 1e-15), step
+    assert c.n_partial_rebuilds >= 5 and c.n_rebuilds > c.n_partial_rebuilds  # partial ones, and the first full one
+    assert full_only.n_partial_rebuilds == 0 and n_touch > 100
+    assert c._credit.min() >= 0.0 and c._credit.max() <= 0.5 * skin
