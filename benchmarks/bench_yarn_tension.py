@@ -128,9 +128,9 @@ full = {}
 if sys.argv[8] == "full" and c is not None:  # on to 30 %: count and time the real rebuilds
     rb_cpu = [0.0]
     inner = c._rebuild
-    def _timed(x):
+    def _timed(x, *a, **kw):
         t = time.process_time()
-        inner(x)
+        inner(x, *a, **kw)
         rb_cpu[0] += time.process_time() - t
     c._rebuild = _timed
     n0, tc0, tw0 = int(c.n_rebuilds), time.process_time(), time.perf_counter()
@@ -145,7 +145,8 @@ if sys.argv[8] == "full" and c is not None:  # on to 30 %: count and time the re
     # forced ones (above) sit between the window and this run
     full = {"full_steps": warm + n_steps + k, "full_rebuilds": n_rb_warm - 1 + n_rb0 + int(c.n_rebuilds) - n0,
             "full_cpu_s": time.process_time() - tc0 + wc, "full_wall_s": time.perf_counter() - tw0 + w, "full_rebuild_cpu_s": rb_cpu[0],
-            "full_rebuilds_timed": int(c.n_rebuilds) - n0, "full_strain": case.strain_of_t(sim.t), "full_stop": stop}
+            "full_rebuilds_timed": int(c.n_rebuilds) - n0, "full_strain": case.strain_of_t(sim.t), "full_stop": stop,
+            "full_partial": int(getattr(c, "n_partial_rebuilds", 0))}
     del c._rebuild
 ms = sim.mass_scaling if hasattr(sim, "mass_scaling") else 1e9
 mat = sim.system.material
@@ -229,7 +230,7 @@ def main(argv=None) -> int:
     head = (f"{'mm':>5} {'fibres':>6} {'elements':>8} {'build_s':>7} {'rot.sc':>6} {'skin':>7} {'pen':>4} {'dt_s':>9} "
             f"{'dt_ax_s':>9} {'dt_beam':>9} {'dt_cont':>9} {'steps30%':>9} {'beams us':>9} {'search us':>9} {'pairs us':>9} {'rest us':>8} "
             f"{'total us':>9} {'rebuild ms':>10} {'rebuilds':>8} {'proj min':>8} {'beams min':>9} {'peak MB':>7} {'E err':>8} {'KE/U':>7} {'wall/cpu':>6} {'wall min':>9}"
-            f" {'rb meas':>7} {'rb ms meas':>10} {'full min':>8} {'full wall':>9} {'code':>12}")
+            f" {'rb meas':>7} {'partial':>7} {'rb ms meas':>10} {'full min':>8} {'full wall':>9} {'code':>12}")
     print(head)
     for L in lengths:
         for rs in rss:
@@ -258,9 +259,10 @@ def main(argv=None) -> int:
                       f"{c['energy_err']:>8.2e} {c['ke_ratio']:>7.3g} "
                       f"{c['wall_us_step'] / max(c['us_step'], 1e-9):>6.2f} "
                       f"{(n30 * c['wall_us_step'] * 1e-6 + c['rebuilds_30'] * c['rebuild_s']) / 60:>9.1f}"
-                      + (f" {c['full_rebuilds']:>7} {c['full_rebuild_cpu_s'] / max(c['full_rebuilds'], 1) * 1e3:>10.1f}"
+                      + (f" {c['full_rebuilds']:>7} {c.get('full_partial', 0):>7}"
+                         f" {c['full_rebuild_cpu_s'] / max(c['full_rebuilds'], 1) * 1e3:>10.1f}"
                          f" {c['full_cpu_s'] / 60:>8.2f} {c['full_wall_s'] / 60:>9.2f}" if "full_rebuilds" in c
-                         else f" {'-':>7} {'-':>10} {'-':>8} {'-':>9}")
+                         else f" {'-':>7} {'-':>7} {'-':>10} {'-':>8} {'-':>9}")
                       + f" {root.name:>12}"
                       + (f"  (run to 30 % stopped at strain {c['full_strain']:.3f}, step {c['full_steps']}: "
                          f"{c['full_stop']})" if c.get("full_stop") else ""), flush=True)
@@ -268,7 +270,7 @@ def main(argv=None) -> int:
           "the same geometry without contact; search us = the per-step skin test (+ rebuilds in the window); "
           "rebuilds = pair-list rebuilds to 30 % (0.335 L / (skin/2), counted on complete 1 mm runs), each "
           "costing 'rebuild ms' (3 forced, timed); proj min = steps30% × total us + rebuilds × rebuild ms; "
-          "with --full: rebuilds = measured per step × steps30%, rb meas / rb ms meas = rebuilds counted and their "
+          "with --full: rebuilds = measured per step × steps30%, rb meas / rb ms meas = rebuilds counted (partial: how many of them partial) and their "
           "mean CPU time in the run on to 30 % (after the window), full min = CPU time of the window and the run on to 30 % (not the build, the warm-up or the 3 forced rebuilds); a run stopped by the solver counts up to its stop")
     return 0
 
