@@ -67,6 +67,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import subprocess
 import sys
@@ -85,6 +86,7 @@ from solver.elements import element_stable_dt
 length_um, n_steps, mu, rs, skin, pen = (float(sys.argv[1]), int(sys.argv[2]), sys.argv[3], float(sys.argv[4]),
                                          sys.argv[5], float(sys.argv[6]))
 contact_threads = sys.argv[9]
+max_min = float(sys.argv[10]) if len(sys.argv) > 10 else math.inf  # wall-time cap of the run on to 30 %
 d = {"name": "bench", "geometry": {"element_length_um": 15,
      "phantom": {"preset": "ring-spun", "seed": 0, "params": {"n_slices": int(round(length_um / 0.81147))}}},
      "load": {"kind": "yarn-tension", "end_rotation": "restricted", "strain": 0.3, "rate_mm_per_min": 100,
@@ -139,6 +141,16 @@ if sys.argv[8] == "full" and c is not None:  # on to 30 %: count and time the re
         while sim.t < case.t_end_s:
             sim.step(100)
             k += 100
+            if k % 1000 == 0:  # progress on stderr (kept by the parent if the run is cut short)
+                eg = sim.energies()
+                print(f"progress strain {case.strain_of_t(sim.t):.4f} steps {warm + n_steps + k} "
+                      f"wall_min {(time.perf_counter() - tw0 + w) / 60:.2f} cpu_min {(time.process_time() - tc0 + wc) / 60:.2f} "
+                      f"rebuilds {int(c.n_rebuilds)} partial {int(getattr(c, 'n_partial_rebuilds', 0))} "
+                      f"pairs {c.n_pairs} active {c.n_active} energy_err {eg['energy_balance_error']:.3e}",
+                      file=sys.stderr, flush=True)
+            if time.perf_counter() - tw0 > 60.0 * max_min:
+                stop = f"wall-time cap of {max_min:g} min"
+                break
     except Exception as err:  # a solver stop (e.g. the energy check): report the run up to it
         stop = str(err).split(":")[0][:60]
     # all rebuilds from t = 0 (not the first build nor the 3 forced ones) over all steps; the
@@ -147,6 +159,9 @@ if sys.argv[8] == "full" and c is not None:  # on to 30 %: count and time the re
             "full_cpu_s": time.process_time() - tc0 + wc, "full_wall_s": time.perf_counter() - tw0 + w, "full_rebuild_cpu_s": rb_cpu[0],
             "full_rebuilds_timed": int(c.n_rebuilds) - n0, "full_strain": case.strain_of_t(sim.t), "full_stop": stop,
             "full_partial": int(getattr(c, "n_partial_rebuilds", 0))}
+    e_end = sim.energies()
+    full.update(full_energy_err=e_end["energy_balance_error"], full_ke_ratio=e_end["kinetic_internal_ratio"],
+                full_rss_MB=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
     del c._rebuild
 ms = sim.mass_scaling if hasattr(sim, "mass_scaling") else 1e9
 mat = sim.system.material
@@ -173,15 +188,18 @@ print(json.dumps({"elements": int(sim.system.n_elements), "fibres": int(geo.n_fi
 
 
 def measure(length_um: float, steps: int, mu: str, rs: float = 1.0, skin: str = "default", pen: float = 1.0,
-            threads: str = "serial", full: bool = False, root: Path = ROOT, contact_threads: str = "default") -> dict:
+            threads: str = "serial", full: bool = False, root: Path = ROOT, contact_threads: str = "default",
+            max_minutes: float = math.inf) -> dict:
     """Build the ring-spun yarn of ``length_um`` and time ``steps`` steps in a child process
     (``full``: then run on to 30 % strain, counting and timing the pair-list rebuilds), with the
     code of ``root``."""
     env = {**os.environ, "PYTHONPATH": str(root)}
     p = subprocess.run([sys.executable, "-c", _CHILD, str(length_um), str(steps), mu, str(rs), skin, str(pen),
-                        threads, "full" if full else "window", contact_threads],
-                       cwd=root,
-                       env=env, capture_output=True, text=True)
+                        threads, "full" if full else "window", contact_threads, str(max_minutes)],
+                       cwd=root, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    for line in p.stderr.splitlines():  # the run's progress lines, passed on
+        if line.startswith("progress "):
+            print("  " + line, file=sys.stderr, flush=True)
     if p.returncode != 0:
         raise RuntimeError(p.stderr[-3000:])
     r = json.loads(p.stdout.strip().splitlines()[-1])
@@ -213,6 +231,9 @@ def main(argv=None) -> int:
                     help="run each contact case on to 30 %% strain: measured rebuild count, rebuild time and CPU "
                          "time (columns rb meas, rb ms meas, full min); the projection then uses the measured "
                          "rebuilds per step")
+    ap.add_argument("--max-minutes", type=float, default=math.inf,
+                    help="with --full: stop the run on to 30 %% after this many minutes of wall time and report "
+                         "it up to there (the strain reached; progress every 1,000 steps on stderr)")
     ap.add_argument("--rebuilds-per-step", type=float, default=None,
                     help="project the rebuilds to 30 %% as this rate × steps (e.g. measured by --full on a shorter "
                          "yarn) instead of 0.335 L / (skin/2)")
@@ -237,7 +258,7 @@ def main(argv=None) -> int:
             b = measure(L * 1e3, args.steps, "none", rs, threads=args.threads, root=roots[0])
             for skin, pen, root in [(sk, pe, ro) for sk in skins for pe in pens for ro in roots]:
                 c = (measure(L * 1e3, args.steps, args.mu, rs, skin, pen, args.threads, args.full, root,
-                             args.contact_threads)
+                             args.contact_threads, args.max_minutes)
                      if args.mu != "none" else b)
                 n30 = c["t_end_s"] / c["dt_s"]
                 if "full_rebuilds" in c:
@@ -264,6 +285,8 @@ def main(argv=None) -> int:
                          f" {c['full_cpu_s'] / 60:>8.2f} {c['full_wall_s'] / 60:>9.2f}" if "full_rebuilds" in c
                          else f" {'-':>7} {'-':>7} {'-':>10} {'-':>8} {'-':>9}")
                       + f" {root.name:>12}"
+                      + (f"  (at the end: strain {c['full_strain']:.3f}, energy error {c['full_energy_err']:.2e}, "
+                         f"KE/U {c['full_ke_ratio']:.3g}, peak {c['full_rss_MB']:.0f} MB)" if "full_energy_err" in c else "")
                       + (f"  (run to 30 % stopped at strain {c['full_strain']:.3f}, step {c['full_steps']}: "
                          f"{c['full_stop']})" if c.get("full_stop") else ""), flush=True)
     print("rest us = total − contact search − contact pair forces (beams, integration, bookkeeping); beams us = "

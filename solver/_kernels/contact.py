@@ -584,7 +584,8 @@ def _pending_work(elements, pairs, v, p_fd, p_ft, p_n, p_s, p_t, dt):
 
 @njit(cache=True)
 def _pair_forces(
-    x, v, elements, radius, node_mass, pairs, g_start, g_ent, sw_a, sw_b, n_grp, use_groups, drop_end, nbr_node,
+    x, v, elements, radius, node_mass, pairs, g_start, g_ent, grp_a, grp_b, g_mark, sw_a, sw_b, use_groups, drop_end,
+    nbr_node,
     ut, slip, off, off_weight, off_weight_prev,
     kn, kt, zeta, mu_s, mu_k, dt,
     p_fn, p_ft, p_n, p_s, p_t, p_gap, p_fd, g_ref, disp_el, sigma, work, slots, smooth,
@@ -627,7 +628,10 @@ def _pair_forces(
     pairs : (P, 2) int64 candidate pairs.
     g_start, g_ent : (n_grp + 1,), (2 P,) int64 — the groups' pair ends (:func:`_group_ends`):
         a group is one element and one partner fibre chain; end ``2 k`` is pair k seen from element
-        i (group of i with the chain of j), ``2 k + 1`` from element j. n_grp : number of groups.
+        i (group of i with the chain of j), ``2 k + 1`` from element j.
+    grp_a, grp_b : (P,) int64 — the group of each pair's two ends (:func:`_pair_groups`);
+        g_mark : (n_grp,) uint8, all 0 on entry and on return (pass 1 marks the groups of the
+        pairs below the cut, pass 2 visits only those and clears the marks).
     sw_a, sw_b : (P,) float64 — side weights ``a_G`` of those two groups (``sw_a + sw_b = 1``).
     use_groups : bool — True: the group-minimum potential above; False: the node rules
         (weight 1 or 0): a contact clamped to a shared node is kept by one element only
@@ -735,6 +739,9 @@ def _pair_forces(
             g_prev = gap
         p_gap[k] = gap
         geff[k] = gap - off[k] * off_weight
+        if use_groups and geff[k] < cut:  # its groups can act (threads may store the same 1 twice)
+            g_mark[grp_a[k]] = 1
+            g_mark[grp_b[k]] = 1
         if off[k] != 0.0 and off_weight != off_weight_prev:
             # energy the ramp-out of an initial overclosure puts in over the last step: the
             # weight change at the old and new positions, averaged (second order, consistent
@@ -826,6 +833,10 @@ def _pair_forces(
     ramping = use_groups and off_weight != off_weight_prev
     n_g = g_start.shape[0] - 1 if use_groups else 0
     for g in prange(n_g):
+        if g_mark[g] != 0:
+            g_mark[g] = 0
+        elif not ramping:
+            continue  # no pair of this group below the cut (its ends not even read)
         lo = g_start[g]
         hi = g_start[g + 1]
         gm = np.inf

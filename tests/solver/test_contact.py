@@ -393,8 +393,9 @@ def test_gap_bounds_are_lower_bounds_and_skipping_changes_nothing():
             st = dict(ut=ut.copy(), slip=np.zeros(n_p, bool), off=np.zeros(n_p), p_fn=np.zeros(n_p),
                       p_ft=np.zeros((n_p, 3)), p_n=np.zeros((n_p, 3)), p_s=np.zeros(n_p), p_t=np.zeros(n_p),
                       p_gap=np.full(n_p, np.nan), p_fd=np.zeros(n_p))
-            args = (x, v, a["elements"], a["radius"], np.full(n, 1e-9), pairs, np.zeros(n_p, np.int64),
-                    np.zeros(n_p, np.int64), np.zeros(n_p), np.zeros(n_p), 0, False, a["drop_end"], a["nbr_node"], st["ut"], st["slip"], st["off"],
+            args = (x, v, a["elements"], a["radius"], np.full(n, 1e-9), pairs, np.zeros(1, np.int64),
+                    np.zeros(0, np.int64), np.zeros(n_p, np.int64), np.zeros(n_p, np.int64), np.zeros(0, np.uint8),
+                    np.zeros(n_p), np.zeros(n_p), False, a["drop_end"], a["nbr_node"], st["ut"], st["slip"], st["off"],
                     1.0, 1.0, 1e3, 5e2, 0.1, 0.3, 0.3, 1e-8, st["p_fn"], st["p_ft"], st["p_n"], st["p_s"], st["p_t"],
                     st["p_gap"], st["p_fd"])
             e = (K._pair_forces(*args, g_ref, disp_el, sigma, np.empty((6, n_p)), np.empty((2, 1)), 0.0) if bounds
