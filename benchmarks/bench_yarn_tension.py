@@ -141,7 +141,7 @@ if sys.argv[8] == "full" and c is not None:  # on to 30 %: count and time the re
         while sim.t < case.t_end_s:
             sim.step(100)
             k += 100
-            if k % 1000 == 0:  # progress on stderr (kept by the parent if the run is cut short)
+            if k % 1000 == 0:  # progress on stderr (the parent passes it on as it comes)
                 eg = sim.energies()
                 print(f"progress strain {case.strain_of_t(sim.t):.4f} steps {warm + n_steps + k} "
                       f"wall_min {(time.perf_counter() - tw0 + w) / 60:.2f} cpu_min {(time.process_time() - tc0 + wc) / 60:.2f} "
@@ -194,15 +194,18 @@ def measure(length_um: float, steps: int, mu: str, rs: float = 1.0, skin: str = 
     (``full``: then run on to 30 % strain, counting and timing the pair-list rebuilds), with the
     code of ``root``."""
     env = {**os.environ, "PYTHONPATH": str(root)}
-    p = subprocess.run([sys.executable, "-c", _CHILD, str(length_um), str(steps), mu, str(rs), skin, str(pen),
-                        threads, "full" if full else "window", contact_threads, str(max_minutes)],
-                       cwd=root, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    for line in p.stderr.splitlines():  # the run's progress lines, passed on
+    p = subprocess.Popen([sys.executable, "-c", _CHILD, str(length_um), str(steps), mu, str(rs), skin, str(pen),
+                          threads, "full" if full else "window", contact_threads, str(max_minutes)],
+                         cwd=root, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    err = []
+    for line in p.stderr:  # the run's progress lines, passed on as they come (stdout: one JSON line at the end)
+        err.append(line)
         if line.startswith("progress "):
-            print("  " + line, file=sys.stderr, flush=True)
-    if p.returncode != 0:
-        raise RuntimeError(p.stderr[-3000:])
-    r = json.loads(p.stdout.strip().splitlines()[-1])
+            print("  " + line.rstrip(), file=sys.stderr, flush=True)
+    out = p.stdout.read()
+    if p.wait() != 0:
+        raise RuntimeError("".join(err)[-3000:])
+    r = json.loads(out.strip().splitlines()[-1])
     # CPU time of the child (robust on a shared machine); the contact's own timers are wall
     # clock, so their share of the window's wall time splits the CPU time
     r["search_us"] = r["us_step"] * r["wall_fraction_search"]

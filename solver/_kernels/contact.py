@@ -659,7 +659,7 @@ def _pair_forces(
         (``R = r_i + r_j``) is provably apart and skipped: no closest points,
         ``p_gap`` holds that positive lower bound, ``p_s``, ``p_t``, ``p_n`` keep stale
         values (its forces are 0, as they would be). The results are unchanged.
-    work : (3, P) float64 scratch (no allocation per step); slots : (2 P, 2) float64 scratch
+    work : (2, P) float64 scratch (no allocation per step); slots : (2 P, 2) float64 scratch
         (per pair end: its weight and weight x group minimum from that end's group).
     smooth : soft-minimum width [m] (groups only; 0: the hard minimum).
 
@@ -685,7 +685,6 @@ def _pair_forces(
     e_off = 0.0
     soft = use_groups and smooth > 0.0
     cut = _SM_CUT * smooth if soft else 0.0  # (soft: pairs this far above a group minimum carry no share)
-    cvec = work[2]
     # --- pass 1: the previous step's second half of work; closest points, gaps, normals
     for k in prange(n_p):  # serial here, threads in _pair_forces_par
         # (no helper calls taking arrays per pair: numba's reference counting of each array
@@ -899,8 +898,7 @@ def _pair_forces(
             w[k] = wk
         else:
             e_off += w[k] * p_fn[k]  # (node rules: weight 1 or 0)
-        cvec[k] = ck
-        if w[k] == 0.0 or ck >= 0.0:  # (hard: cvec = geff)
+        if w[k] == 0.0 or ck >= 0.0:  # (hard: ck = geff)
             if (p_fn[k] == 0.0 and p_fd[k] == 0.0 and not slip[k] and ut[k, 0] == 0.0 and ut[k, 1] == 0.0
                     and ut[k, 2] == 0.0 and p_ft[k, 0] == 0.0 and p_ft[k, 1] == 0.0 and p_ft[k, 2] == 0.0):
                 continue  # nothing to reset (most pairs apart: no stores)
@@ -935,7 +933,7 @@ def _pair_forces(
             mi = (1.0 - s) * node_mass[a0] + s * node_mass[a1]
             mj = (1.0 - t) * node_mass[b0] + t * node_mass[b1]
             meff = mi * mj / (mi + mj) if mi + mj > 0.0 else 0.0
-            f_el = -kn * cvec[k] if soft else -kw * geff[k]
+            f_el = -kn * ck if soft else -kw * geff[k]
             f_d = -2.0 * zeta * np.sqrt(kw * meff) * vn
             fn = f_el + f_d
             if fn < 0.0:  # no adhesion: damping may not pull
