@@ -256,7 +256,7 @@ def _open_tiff(path: Path):
             if "not a TIFF" in msg:
                 raise file_error(path, "not a TIFF file") from None
             raise file_error(path, f"truncated or corrupt TIFF ({msg})") from None
-        except (OSError, ValueError, EOFError, IndexError, KeyError, struct.error) as exc:
+        except (OSError, ValueError, EOFError, IndexError, KeyError, TypeError, struct.error) as exc:
             raise file_error(path, f"not a readable TIFF file ({type(exc).__name__}: {exc})") from None
     try:
         yield tif, log
@@ -321,6 +321,8 @@ def _tiff_source(path: Path):
         info = voxel_from_tiff(tif)
         kind = {"ome": "OME-TIFF", "imagej": "ImageJ TIFF", "shaped": "TIFF"}.get(series.kind, "multi-page TIFF")
         big = "BigTIFF" if tif.is_bigtiff else "classic TIFF"
+        if not hasattr(page.compression, "name"):  # a code tifffile does not know (damaged tag)
+            raise file_error(path, f"unknown TIFF compression code {int(page.compression)} (corrupt file?)")
         comp = page.compression.name.lower() if page.compression != 1 else "uncompressed"
         if contiguous:
             file_dtype = np.dtype(series.dtype).newbyteorder(tif.byteorder)
