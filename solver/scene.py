@@ -358,6 +358,13 @@ class ContactConfig:
         and one partner fibre, which shares a line contact smoothly among its near-equal pairs
         (``smoothing_m`` of :class:`solver.BeamContact`). Default (none): 1 % of the median fibre
         radius; 0: the hard minimum (the energy balance of dense, dynamic yarns then drifts).
+    damping_ratio : float
+        Contact damping as a fraction of critical (normal and stick springs; ``damping_ratio`` of
+        :class:`solver.BeamContact`), in [0, 1]. Default 0.3: it damps the penalty springs'
+        high-frequency chatter in dense yarns, which otherwise puts energy into the normal contact
+        step by step. 1 mm ring-spun yarn, μ 0.3, 20 mm/min to 30 % (8,900 steps): energy-balance
+        error 2.05 % with 0.1, 0.92 % with 0.3, force at 30 % 18.96 N both; 0.6 over-damps
+        the explicit step (the leap-frog kinetic energy turns negative).
     threads : {"auto", "serial", "rebuild", "parallel"}
         Numba threads for contact: ``"auto"`` (default) as ``"parallel"`` for models of at least
         ``solver.contact.PARALLEL_MIN_ELEMENTS`` (2,000) elements when numba has two threads or
@@ -378,9 +385,11 @@ class ContactConfig:
     pairing: str = "groups"
     smoothing_um: float | None = None
     threads: str = "auto"
+    damping_ratio: float = 0.3
 
     def __post_init__(self) -> None:
         _num("contact", "skin_um", self.skin_um, lo=0, lo_open=True, unit="μm", allow_none=True)
+        _num("contact", "damping_ratio", self.damping_ratio, lo=0, hi=1, unit="(fraction of critical)")
         _num("contact", "smoothing_um", self.smoothing_um, lo=0, unit="μm", allow_none=True)
         _num("contact", "friction", self.friction, lo=0, hi=2)
         _num("contact", "penalty_scale", self.penalty_scale, lo=0, lo_open=True)

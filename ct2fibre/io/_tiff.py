@@ -322,7 +322,7 @@ def _tiff_source(path: Path):
         kind = {"ome": "OME-TIFF", "imagej": "ImageJ TIFF", "shaped": "TIFF"}.get(series.kind, "multi-page TIFF")
         big = "BigTIFF" if tif.is_bigtiff else "classic TIFF"
         if not hasattr(page.compression, "name"):  # a code tifffile does not know (damaged tag)
-            raise file_error(path, f"unknown TIFF compression code {int(page.compression)} (corrupt file?)")
+            raise file_error(path, f"unknown TIFF compression code {page.compression!r} (corrupt file?)")
         comp = page.compression.name.lower() if page.compression != 1 else "uncompressed"
         if contiguous:
             file_dtype = np.dtype(series.dtype).newbyteorder(tif.byteorder)

@@ -65,7 +65,7 @@ def contact_providers(scene: Scene, t_end_s: float = 1.0) -> list:
     # default "groups": a continuous contact potential, so the energy balance closes for kinked,
     # nearly parallel tracked fibres (the node rules switch contacts at depth there)
     kw = {"friction": c.friction, "penalty_scale": c.penalty_scale, "overclosure": c.overclosure,
-          "pairing": c.pairing}
+          "pairing": c.pairing, "damping_ratio": c.damping_ratio}
     if c.threads != "auto":  # (auto: BeamContact's default, threads for large models)
         kw["parallel"] = c.threads == "parallel"
         kw["parallel_rebuild"] = c.threads in ("rebuild", "parallel")

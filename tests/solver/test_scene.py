@@ -84,6 +84,8 @@ def test_examples_validate(examples):
         ({"contact": {"friction": -1}}, "[contact] friction must be ≥ 0"),
         ({"contact": {"pairing": "edges"}}, "[contact] pairing = 'edges' is not allowed; use one of: 'groups', 'nodes'"),
         ({"contact": {"threads": "gpu"}}, "[contact] threads = 'gpu' is not allowed; use one of: 'auto', 'serial'"),
+        ({"contact": {"damping_ratio": 1.5}}, "[contact] damping_ratio must be ≤ 1"),
+        ({"contact": {"damping_ratio": -0.1}}, "[contact] damping_ratio must be ≥ 0"),
         ({"material": {"name": "steel"}}, "[material] name = 'steel' is not allowed; use one of: 'PET', 'carbon'"),
         ({"material": {"E1_Pa": 0}}, "[material] E1_Pa must be > 0"),
         ({"geometry": {"helix": {"n_fibres": 0}}}, "[geometry.helix] n_fibres must be ≥ 1"),
@@ -167,3 +169,13 @@ def test_contact_threads_key_reaches_the_contact_provider():
     assert sc.contact.threads == "auto"
     (prov,) = contact_providers(sc, 1.0)  # auto: BeamContact decides by model size (test_contact)
     assert (prov.parallel, prov.parallel_rebuild) == (None, None)
+
+
+def test_contact_damping_key_reaches_the_contact_provider():
+    from solver.scenes._common import contact_providers
+
+    sc = scene_from_dict({"geometry": {"helix": {}}, "contact": {}})
+    assert sc.contact.damping_ratio == 0.3  # the scenes' default (damps penalty chatter in dense yarns)
+    for zeta in (0.0, 0.3, 1.0):
+        (prov,) = contact_providers(scene_from_dict({"geometry": {"helix": {}}, "contact": {"damping_ratio": zeta}}), 1.0)
+        assert prov.damping_ratio == zeta
