@@ -311,7 +311,10 @@ class BeamContact:
     tangential_ratio : float, default 0.5
         Stick spring ``k_t / k_n``.
     damping_ratio : float, default 0.1
-        Contact damping as a fraction of critical for the pair's effective mass (0: none).
+        Contact damping as a fraction of critical for the pair's effective mass (0: none). The
+        scenes use 0.3 (``[contact] damping_ratio``): in dense yarns over tens of thousands of
+        steps it halves the energy that the penalty's step-to-step chatter creates (docs/solver.md,
+        "Contact damping and the energy balance of long runs").
     exclusion_radii : float, default 2.0
         Same-fibre segments closer than ``exclusion_radii · (r_i + r_j)`` along
         the fibre never contact (beside segments sharing a node).

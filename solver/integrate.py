@@ -79,6 +79,8 @@ class SolverInstability(RuntimeError):
 
 
 _TINY = 1e-300
+#: :meth:`Simulation.high_frequency_share` above which a run warns once (step-to-step chatter)
+HF_SHARE_WARN = 0.5
 #: element count from which the kernels run in parallel threads (numba prange) by default,
 #: for systems of independent fibres only (no shared node, no reference point, no force
 #: provider): those run over the threads for whole blocks of steps (one barrier per
@@ -215,6 +217,8 @@ class Simulation:
         self._q[:, 0] = 1.0
         self._w = np.zeros((N, 3))
         self._vprev = np.zeros((N, 3))
+        self._v_last = np.zeros((N, 3))  # velocities before the last step of an advance
+        self._v_last_step = -1
         self._wprev = np.zeros((N, 3))
         self._vref = np.zeros((N, 3))  # low-pass filtered velocities of the quasi-static damping
         self._wref = np.zeros((N, 3))
@@ -256,6 +260,12 @@ class Simulation:
         self._oob_checks = 0
         self._w0_min = math.inf
         self._oob_warned = False
+        #: largest running :meth:`high_frequency_share` (averaged over about ten checks) seen from the tenth check
+        self.max_high_frequency_share = 0.0
+        self._hf_warned = False
+        self._hf_acc = np.zeros(2)  # running alternating and total kinetic parts (_track_high_frequency)
+        self._tension_checked = (0.0, -1)  # N / κGA and element at the last check that passed
+        self._hf_n = 0
         self._last_oob = 0.0
         self._peak_denominator = 0.0
         # energy below which the balance is not judged: all elements at a strain of 1e-7
@@ -471,8 +481,12 @@ class Simulation:
         requested time). Returns the steps taken.
         """
         done = 0
-        while done < n and self.t < t_stop:
-            done += self._advance_block(n - done, t_stop)
+        while done < n - 1 and self.t < t_stop:
+            done += self._advance_block(n - 1 - done, t_stop)
+        if done < n and self.t < t_stop:  # the velocities before the last step (high_frequency_share)
+            np.copyto(self._v_last, self._v)
+            self._v_last_step = self.n_steps
+            done += self._advance_block(1, t_stop)
         return done
 
     def _set_dt(self, new_dt):
@@ -621,6 +635,27 @@ class Simulation:
             hist.setdefault(k, []).append(v)
 
     # ------------------------------------------------------------------ checks
+    def _tension_over_shear(self) -> tuple[float, int]:
+        """Largest ``N / N_lim`` of the elements now and its element, ``N_lim = EA κGA / (EA − κGA)``.
+
+        ``N_lim`` is the largest tension a shear-deformable (Simo–Reissner) beam with a linear law
+        carries: stretched further, its sections tilt (shear) rather than stretch, since
+        ``½ EA (λ cos γ − 1)² + ½ κGA (λ sin γ)²`` is least at ``λ cos γ = EA / (EA − κGA)``. The
+        axial force then stays at ``N_lim``, the pull rises through shear only (tangent stiffness
+        of the order of κGA instead of EA; 0.15 EA measured), and the fibre collapses in shear
+        (Haringx's tensile buckling). PET
+        (G12 = 0.85 GPa): ``N_lim`` = 0.12 EA, 843 MPa, above its 658 MPa strength. A pulled wavy
+        fibre held ``N`` at 0.122 EA from 12 % to 29 % strain, then blew up; the contact-free 1 mm
+        ring-spun yarn blew up at 26 % strain (with G12 × 10 it ran to 30 %).
+        """
+        ga, ea = self._cg[:, 0], self._cg[:, 2]
+        lim = np.where(ea > ga, ea * ga / np.maximum(ea - ga, _TINY), np.inf)
+        ratio = self._nloc[:, 2] / lim
+        if not ratio.size:
+            return 0.0, -1
+        k = int(np.argmax(ratio))
+        return float(ratio[k]), k
+
     def _check(self):
         x_ok = np.isfinite(self._acc[4]) and np.isfinite(self._x).all() and np.isfinite(self._v).all()
         if not x_ok:
@@ -632,6 +667,17 @@ class Simulation:
         if judged and e["energy_balance_error"] > self.energy_tolerance:
             self._raise(f"energy balance error {e['energy_balance_error']:.3g} above tolerance "
                         f"{self.energy_tolerance:.3g}")
+        if judged:
+            share = self._track_high_frequency()
+            if share == share and self._hf_n >= 10:  # (NaN: not known; judged from the tenth check)
+                self.max_high_frequency_share = max(self.max_high_frequency_share, share)
+            if share > HF_SHARE_WARN and self._hf_n >= 10 and not self._hf_warned:
+                self._hf_warned = True
+                logger.warning("%.0f %% of the kinetic energy alternates from step to step at t = %.4g s after %d "
+                               "steps: modes vibrate at close to two steps per period (contact chatter in dense "
+                               "contact?); the energy balance error is %.3g. Raise the contact damping "
+                               "([contact] damping_ratio) or lower dt_safety", 100.0 * share, self.t, self.n_steps,
+                               e["energy_balance_error"])
         # energy supplied: work of reference points and loads, initial energy, and what providers
         # put in (their stores and sinks are >= 0; a negative entry, such as a moving wall's or
         # shear frame's "_motion_J" = minus its work on the fibres, is energy supplied)
@@ -673,6 +719,8 @@ class Simulation:
             self._oob_warned = True
             logger.warning("quasi-static run: inertia and damping make %.3g of the reactions at t = %.4g s "
                            "(mass scaling too high or loading too fast for a quasi-static claim?)", oob, self.t)
+        # (a check that passed: its largest tension is what diagnose() names if the next one fails)
+        self._tension_checked = self._tension_over_shear()
         # stable step with the current axial forces
         self._dt_elem = self._element_dt_now()
         new_dt = self._control_dt()
@@ -680,6 +728,49 @@ class Simulation:
             self._set_dt(new_dt)
         if self.quasi_static and self.damping_per_s == 0.0:
             self._tune_damping(w0)
+
+    def high_frequency_share(self) -> float:
+        """Share of the nodes' translational kinetic energy that alternates from step to step.
+
+        With ``v-`` and ``v+`` the velocities before and after the last step of the free nodes
+        (not fixed, not driven by a reference point), the kinetic energy splits into the mean part
+        ``½ m |(v+ + v-)/2|²`` and the alternating part ``½ m |(v+ − v-)/2|²``. A leap-frog mode of
+        numerical frequency ω̃ puts the share ``sin²(ω̃ dt / 2)`` of its kinetic energy into the
+        alternating part: about 0 for smooth motion, above ``HF_SHARE_WARN`` (0.5) when modes of
+        fewer than four steps per period carry most of the motion. Dense yarns with little
+        contact damping get there (chatter of the penalty springs, which creates energy step by
+        step). NaN when the last step's velocities are not known.
+        """
+        parts = self._hf_parts()
+        if parts is None:
+            return math.nan
+        alt, tot = parts
+        return alt / tot if tot > 0 else 0.0
+
+    def _hf_parts(self):
+        """(alternating, total) kinetic parts ×4 of :meth:`high_frequency_share`, None if unknown."""
+        if self._v_last_step != self.n_steps - 1:
+            return None
+        free = self._fix == 0
+        if self._rp_nodes.size:
+            free[self._rp_nodes] = False
+        m = self.mass_kg[free]
+        dv = self._v[free] - self._v_last[free]
+        sv = self._v[free] + self._v_last[free]
+        alt = float(np.einsum("i,ij,ij->", m, dv, dv))
+        return alt, alt + float(np.einsum("i,ij,ij->", m, sv, sv))
+
+    def _track_high_frequency(self) -> float:
+        """Running share (parts averaged over about the last ten checks: the instantaneous share of
+        a free vibration reaches 1 at its turning points, whatever its frequency); NaN if unknown."""
+        parts = self._hf_parts()
+        if parts is None:
+            return math.nan
+        a = 0.1 if self._hf_n else 1.0
+        self._hf_acc[0] += a * (parts[0] - self._hf_acc[0])
+        self._hf_acc[1] += a * (parts[1] - self._hf_acc[1])
+        self._hf_n += 1
+        return self._hf_acc[0] / self._hf_acc[1] if self._hf_acc[1] > 0 else 0.0
 
     def _element_dt_now(self) -> np.ndarray:
         """Element stable steps (E,) [s] with the current axial forces (same as element_stable_dt)."""
@@ -731,6 +822,19 @@ class Simulation:
         L = float(self.system.rest_length_m[k])
         r = float(self.system.radius_m[k])
         lead = f"{problem} at t = {self.t:.4g} s after {self.n_steps} steps: " if problem else ""
+        ratio, kt = self._tension_checked
+        stiff_provider = any(self.dt > d for _, d in prov)  # (its stable step does not depend on the state)
+        if ratio > 0.9 and problem and not quasi_static_claim and not stiff_provider:
+            # the beam model's tensile limit, not the step's
+            ga, ea = float(self._cg[kt, 0]), float(self._cg[kt, 2])
+            lim = ea * ga / (ea - ga)
+            return (f"{lead}fibre tension at the beam model's limit: at the last check that passed, element {kt} "
+                    f"carried N = {ratio:.3g} N_lim, N_lim = EA κGA / (EA − κGA) = {lim:.3g} N (stress "
+                    f"{lim / float(self.system.area_m2[kt]) / 1e6:.3g} MPa), the largest tension a shear-deformable "
+                    f"beam with G12 = {self.system.material.G12_Pa:.3g} Pa carries: pulled further its sections shear "
+                    f"instead of stretching and the fibre collapses (Haringx's tensile buckling). Fibres this "
+                    f"loaded are past a PET fibre's strength (658 MPa); stop the load earlier, or raise G12_Pa "
+                    f"for a fibre stiffer in shear", None)
         if self.dt > dt_el_min:
             return (f"{lead}time step too large for element {k} (L0 = {L:.3g} m, r = {r:.3g} m): dt = "
                     f"{self.dt:.3g} s exceeds its stable step {dt_el_min:.3g} s; suggested dt <= {suggested:.3g} s",
@@ -935,7 +1039,8 @@ class Simulation:
         d.update(t=self.t, dt=self.dt, dtv_next=self._dtv_next, n_steps=self.n_steps, W0=self._W0,
                  qs_damping=self._qs_damping, qs_tau=self._qs_tau, started=self._started,
                  oob=np.array([self._oob_num, self._oob_den, self._oob_t, self._oob_checks, self._w0_min,
-                               self._last_oob]))
+                               self._last_oob]),
+                 hf=np.array([self.max_high_frequency_share, self._hf_acc[0], self._hf_acc[1], self._hf_n]))
         d["providers"] = {getattr(p, "name", str(i)): p.get_state() for i, p in enumerate(self.providers)
                           if callable(getattr(p, "get_state", None))}
         return d
@@ -964,6 +1069,10 @@ class Simulation:
                 self._oob_num, self._oob_den, self._oob_t = float(o[0]), float(o[1]), float(o[2])
                 self._oob_checks, self._w0_min, self._last_oob = int(o[3]), float(o[4]), float(o[5])
             self._started = bool(d["started"])
+            if "hf" in d:
+                hf = np.asarray(d["hf"], np.float64)
+                self.max_high_frequency_share, self._hf_n = float(hf[0]), int(hf[3])
+                self._hf_acc[:] = hf[1:3]
         except KeyError as exc:
             raise InputError(f"state lacks key {exc}") from None
         provs = d.get("providers", {})

@@ -256,3 +256,61 @@ def test_energy_put_in_by_a_provider_is_not_a_kinetic_runaway():
     assert e["kinetic_J"] > 1e3 * max(e["internal_J"], 1e-300)
     assert e["kinetic_J"] == pytest.approx(-e["push_motion_J"], rel=0.05)
     assert e["energy_balance_error"] < 0.05
+
+
+@pytest.mark.parametrize("omega_dt, warns", [(1.0, False), (1.7, True)])
+def test_step_to_step_chatter_is_measured_and_warned(omega_dt, warns, caplog):
+    # a stiff spring at one node rings at omega dt: the leap-frog puts sin²(ω̃ dt / 2) of its
+    # kinetic energy into the part that alternates from step to step (0.25 at ω dt = 1,
+    # 0.72 at 1.7, with sin(ω̃ dt / 2) = ω dt / 2); stable either way, and the balance closes
+    s = straight(10, 1e-4)
+    dt = 0.5 * Simulation(s).dt
+    m = float(s.node_mass_kg[5])
+    sim = Simulation(s, bcs=[FixedNodes([0])], providers=[Spring(5, k_N_m=m * (omega_dt / dt) ** 2)], dt_s=dt,
+                     check_every=20)
+    sim.v[5, 0] = 0.05
+    with caplog.at_level("WARNING", logger="solver.integrate"):
+        h = sim.run(400 * dt, n_records=4)
+    expected = (omega_dt / 2) ** 2
+    assert sim.max_high_frequency_share == pytest.approx(expected, abs=0.15)
+    assert ("alternates from step to step" in caplog.text) is warns
+    assert h["energy_balance_error"].max() < 1e-9
+    # a checkpoint keeps the running share
+    sim2 = Simulation(s, bcs=[FixedNodes([0])], providers=[Spring(5, k_N_m=m * (omega_dt / dt) ** 2)], dt_s=dt,
+                      check_every=20)
+    sim2.set_state(sim.get_state())
+    assert sim2.max_high_frequency_share == sim.max_high_frequency_share
+
+
+def test_smooth_runs_have_no_high_frequency_share():
+    top, sim = tension(10, 1e-4, 1e-3, 2e-6, quasi_static=True)
+    sim.run(3e-6, n_records=4)
+    assert sim.max_high_frequency_share < 0.05
+    top, sim = tension(10, 1e-4, 1e-3, 2e-8, damping_per_s=1.0)  # sudden pull, free ringing
+    sim.run(2e-5, n_records=4)
+    assert sim.max_high_frequency_share < 0.3
+
+
+def test_tension_beyond_the_beams_shear_limit_is_named():
+    # a shear-deformable beam carries at most N_lim = EA κGA / (EA − κGA) (PET: 0.12 EA): pulled
+    # further its sections tilt instead of stretching; a slightly wavy fibre pulled to 45 % holds
+    # N at the limit, then collapses (near 28 %), and the stop names the limit, not the step
+    n, length = 20, 3e-4
+    x = np.zeros((n + 1, 3))
+    x[:, 2] = np.linspace(0.0, length, n + 1)
+    x[1:-1, :2] += np.random.default_rng(0).normal(0.0, 0.3e-6, (n - 1, 2))
+    s = BeamSystem.from_arrays(x, np.c_[np.arange(n), np.arange(1, n + 1)], R, MAT)
+    top = ReferencePoint([n], displacement=SmoothRamp(vector_m=(0, 0, 0.45 * length), duration_s=2e-5))
+    sim = Simulation(s, bcs=[ReferencePoint([0], fixed=True), top], quasi_static=True)
+    ga = MAT.shear_correction * MAT.G12_Pa * math.pi * R**2
+    lim = EA * ga / (EA - ga)
+    u = lambda t: 0.45 * (3 * (t / 2e-5) ** 2 - 2 * (t / 2e-5) ** 3)  # applied strain (smoothstep)
+    sim.run(8e-6)  # 16 % applied
+    f16 = sim.reaction(top)[0][2]
+    sim.run(1e-5)  # 22 % applied: past the limit the sections shear, the tangent stiffness is κGA, not EA
+    f22 = sim.reaction(top)[0][2]
+    assert f16 == pytest.approx(lim, rel=0.1)
+    assert ga < (f22 - f16) / (u(1e-5) - u(8e-6)) < 0.2 * EA  # (measured 0.082 N: 1.4 κGA, 0.15 EA)
+    with pytest.raises(SolverInstability, match="fibre tension at the beam model's limit") as ei:
+        sim.run(2e-5)
+    assert ei.value.suggested_dt_s is None
