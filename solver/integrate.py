@@ -635,6 +635,14 @@ class Simulation:
             hist.setdefault(k, []).append(v)
 
     # ------------------------------------------------------------------ checks
+    def tension_limit_ratio(self) -> np.ndarray:
+        """Each element's axial force over the beam model's tensile limit ``N_lim`` (E,), see
+        :meth:`_tension_over_shear`: near 1 the fibre shears instead of stretching (no more axial
+        stiffness), and results there reflect the model's limit, not the fibre."""
+        ga, ea = self._cg[:, 0], self._cg[:, 2]
+        lim = np.where(ea > ga, ea * ga / np.maximum(ea - ga, _TINY), np.inf)
+        return self._nloc[:, 2] / lim
+
     def _tension_over_shear(self) -> tuple[float, int]:
         """Largest ``N / N_lim`` of the elements now and its element, ``N_lim = EA κGA / (EA − κGA)``.
 
@@ -648,9 +656,7 @@ class Simulation:
         fibre held ``N`` at 0.122 EA from 12 % to 29 % strain, then blew up; the contact-free 1 mm
         ring-spun yarn blew up at 26 % strain (with G12 × 10 it ran to 30 %).
         """
-        ga, ea = self._cg[:, 0], self._cg[:, 2]
-        lim = np.where(ea > ga, ea * ga / np.maximum(ea - ga, _TINY), np.inf)
-        ratio = self._nloc[:, 2] / lim
+        ratio = self.tension_limit_ratio()
         if not ratio.size:
             return 0.0, -1
         k = int(np.argmax(ratio))
