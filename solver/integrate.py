@@ -264,8 +264,8 @@ class Simulation:
         self.max_high_frequency_share = 0.0
         self._hf_warned = False
         self._hf_acc = np.zeros(2)  # running alternating and total kinetic parts (_track_high_frequency)
-        self._tension_checked = (0.0, -1)  # N / κGA and element at the last check that passed
         self._hf_n = 0
+        self._tension_checked = (0.0, -1)  # largest N / N_lim and its element at the last check that passed
         self._last_oob = 0.0
         self._peak_denominator = 0.0
         # energy below which the balance is not judged: all elements at a strain of 1e-7
@@ -651,10 +651,10 @@ class Simulation:
         ``½ EA (λ cos γ − 1)² + ½ κGA (λ sin γ)²`` is least at ``λ cos γ = EA / (EA − κGA)``. The
         axial force then stays at ``N_lim``, the pull rises through shear only (tangent stiffness
         of the order of κGA instead of EA; 0.15 EA measured), and the fibre collapses in shear
-        (Haringx's tensile buckling). PET
-        (G12 = 0.85 GPa): ``N_lim`` = 0.12 EA, 843 MPa, above its 658 MPa strength. A pulled wavy
-        fibre held ``N`` at 0.122 EA from 12 % to 29 % strain, then blew up; the contact-free 1 mm
-        ring-spun yarn blew up at 26 % strain (with G12 × 10 it ran to 30 %).
+        (Haringx's tensile buckling). PET (G12 = 0.85 GPa): ``N_lim`` = 0.12 EA, 843 MPa, above
+        its 658 MPa strength. A pulled wavy fibre held ``N`` at 0.122 EA from 12 % to 29 % strain,
+        then blew up; the contact-free 1 mm ring-spun yarn blew up at 26 % strain (with G12 × 10
+        it ran to 30 %).
         """
         ratio = self.tension_limit_ratio()
         if not ratio.size:
@@ -834,13 +834,15 @@ class Simulation:
             # the beam model's tensile limit, not the step's
             ga, ea = float(self._cg[kt, 0]), float(self._cg[kt, 2])
             lim = ea * ga / (ea - ga)
+            strength = getattr(self.system.material, "strength_Pa", None)
+            past = (f" Fibres this loaded are past the fibre's strength ({strength / 1e6:.3g} MPa)."
+                    if strength and lim / float(self.system.area_m2[kt]) > strength else "")
             return (f"{lead}fibre tension at the beam model's limit: at the last check that passed, element {kt} "
                     f"carried N = {ratio:.3g} N_lim, N_lim = EA κGA / (EA − κGA) = {lim:.3g} N (stress "
                     f"{lim / float(self.system.area_m2[kt]) / 1e6:.3g} MPa), the largest tension a shear-deformable "
                     f"beam with G12 = {self.system.material.G12_Pa:.3g} Pa carries: pulled further its sections shear "
-                    f"instead of stretching and the fibre collapses (Haringx's tensile buckling). Fibres this "
-                    f"loaded are past a PET fibre's strength (658 MPa); stop the load earlier, or raise G12_Pa "
-                    f"for a fibre stiffer in shear", None)
+                    f"instead of stretching and the fibre collapses (Haringx's tensile buckling).{past} Stop "
+                    f"the load earlier, or raise G12_Pa for a fibre stiffer in shear", None)
         if self.dt > dt_el_min:
             return (f"{lead}time step too large for element {k} (L0 = {L:.3g} m, r = {r:.3g} m): dt = "
                     f"{self.dt:.3g} s exceeds its stable step {dt_el_min:.3g} s; suggested dt <= {suggested:.3g} s",
