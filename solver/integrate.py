@@ -265,7 +265,6 @@ class Simulation:
         self._hf_warned = False
         self._hf_acc = np.zeros(2)  # running alternating and total kinetic parts (_track_high_frequency)
         self._hf_n = 0
-        self._tension_checked = (0.0, -1)  # largest N / N_lim and its element at the last check that passed
         self._last_oob = 0.0
         self._peak_denominator = 0.0
         # energy below which the balance is not judged: all elements at a strain of 1e-7
@@ -635,33 +634,6 @@ class Simulation:
             hist.setdefault(k, []).append(v)
 
     # ------------------------------------------------------------------ checks
-    def tension_limit_ratio(self) -> np.ndarray:
-        """Each element's axial force over the beam model's tensile limit ``N_lim`` (E,), see
-        :meth:`_tension_over_shear`: near 1 the fibre shears instead of stretching (no more axial
-        stiffness), and results there reflect the model's limit, not the fibre."""
-        ga, ea = self._cg[:, 0], self._cg[:, 2]
-        lim = np.where(ea > ga, ea * ga / np.maximum(ea - ga, _TINY), np.inf)
-        return self._nloc[:, 2] / lim
-
-    def _tension_over_shear(self) -> tuple[float, int]:
-        """Largest ``N / N_lim`` of the elements now and its element, ``N_lim = EA κGA / (EA − κGA)``.
-
-        ``N_lim`` is the largest tension a shear-deformable (Simo–Reissner) beam with a linear law
-        carries: stretched further, its sections tilt (shear) rather than stretch, since
-        ``½ EA (λ cos γ − 1)² + ½ κGA (λ sin γ)²`` is least at ``λ cos γ = EA / (EA − κGA)``. The
-        axial force then stays at ``N_lim``, the pull rises through shear only (tangent stiffness
-        of the order of κGA instead of EA; 0.15 EA measured), and the fibre collapses in shear
-        (Haringx's tensile buckling). PET (G12 = 0.85 GPa): ``N_lim`` = 0.12 EA, 843 MPa, above
-        its 658 MPa strength. A pulled wavy fibre held ``N`` at 0.122 EA from 12 % to 29 % strain,
-        then blew up; the contact-free 1 mm ring-spun yarn blew up at 26 % strain (with G12 × 10
-        it ran to 30 %).
-        """
-        ratio = self.tension_limit_ratio()
-        if not ratio.size:
-            return 0.0, -1
-        k = int(np.argmax(ratio))
-        return float(ratio[k]), k
-
     def _check(self):
         x_ok = np.isfinite(self._acc[4]) and np.isfinite(self._x).all() and np.isfinite(self._v).all()
         if not x_ok:
@@ -725,8 +697,6 @@ class Simulation:
             self._oob_warned = True
             logger.warning("quasi-static run: inertia and damping make %.3g of the reactions at t = %.4g s "
                            "(mass scaling too high or loading too fast for a quasi-static claim?)", oob, self.t)
-        # (a check that passed: its largest tension is what diagnose() names if the next one fails)
-        self._tension_checked = self._tension_over_shear()
         # stable step with the current axial forces
         self._dt_elem = self._element_dt_now()
         new_dt = self._control_dt()
@@ -828,21 +798,6 @@ class Simulation:
         L = float(self.system.rest_length_m[k])
         r = float(self.system.radius_m[k])
         lead = f"{problem} at t = {self.t:.4g} s after {self.n_steps} steps: " if problem else ""
-        ratio, kt = self._tension_checked
-        stiff_provider = any(self.dt > d for _, d in prov)  # (its stable step does not depend on the state)
-        if ratio > 0.9 and problem and not quasi_static_claim and not stiff_provider:
-            # the beam model's tensile limit, not the step's
-            ga, ea = float(self._cg[kt, 0]), float(self._cg[kt, 2])
-            lim = ea * ga / (ea - ga)
-            strength = getattr(self.system.material, "strength_Pa", None)
-            past = (f" Fibres this loaded are past the fibre's strength ({strength / 1e6:.3g} MPa)."
-                    if strength and lim / float(self.system.area_m2[kt]) > strength else "")
-            return (f"{lead}fibre tension at the beam model's limit: at the last check that passed, element {kt} "
-                    f"carried N = {ratio:.3g} N_lim, N_lim = EA κGA / (EA − κGA) = {lim:.3g} N (stress "
-                    f"{lim / float(self.system.area_m2[kt]) / 1e6:.3g} MPa), the largest tension a shear-deformable "
-                    f"beam with G12 = {self.system.material.G12_Pa:.3g} Pa carries: pulled further its sections shear "
-                    f"instead of stretching and the fibre collapses (Haringx's tensile buckling).{past} Stop "
-                    f"the load earlier, or raise G12_Pa for a fibre stiffer in shear", None)
         if self.dt > dt_el_min:
             return (f"{lead}time step too large for element {k} (L0 = {L:.3g} m, r = {r:.3g} m): dt = "
                     f"{self.dt:.3g} s exceeds its stable step {dt_el_min:.3g} s; suggested dt <= {suggested:.3g} s",

@@ -173,9 +173,6 @@ _UNITS_NOTE = {
     "max_energy_balance_error": "relative energy-balance error (solver's definition)",
     "initial_slope_N": "dF/dε over the first part of the curve",
     "added_mass_pct": "mass added by mass scaling, % of the physical mass",
-    "final_fibres_at_tension_limit_pct": "fibres whose axial force reached 90 % of the beam model's tensile "
-                                         "limit EA κGA / (EA − κGA) (843 MPa for PET): there they shear "
-                                         "instead of stretching",
     "max_high_frequency_share": "largest share of the kinetic energy alternating from step to step "
                                 "(chatter; ≪ 0.5 expected, else raise [contact] damping_ratio or lower dt_safety)",
     "wave_transit_time_s": "axial wave transit time L/c over the gauge length at this mass scaling",

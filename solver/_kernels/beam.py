@@ -6,8 +6,16 @@ Kinematics: every node carries a position ``x`` and a rotation ``q`` (unit quate
 reference tangent) has the relative rotation ``phi = log(R_a^T R_b)``, the midpoint frame
 ``Lam = R_a exp(phi / 2) lam0`` and the strains (in ``Lam`` coordinates)
 
-    gamma = Lam^T (x_b - x_a) / L0 - e3      (shear 1, 2; axial 3)
+    gamma_i = D_i . t  (i = 1, 2),  gamma_3 = |d| / L0 - 1     (shear 1, 2; axial 3)
     kappa = lam0^T phi / L0                  (bending 1, 2; twist 3)
+
+with the chord ``d = x_b - x_a``, its direction ``t = d / |d|`` and the directors ``D_i`` (columns
+of ``Lam``): the axial strain is the chord's stretch and the shear the directors' tilt from the
+chord (Engesser's choice). To first order these are the Simo–Reissner strains
+``Lam^T d / L0 - e3``. Those let a stretched section tilt to shed axial strain: with a linear
+law, ``½ EA (λ cos γ - 1)² + ½ κGA (λ sin γ)²`` is least at ``λ cos γ = EA / (EA - κGA)``, so a
+not quite straight fibre carried at most ``EA κGA / (EA - κGA)`` (PET: 0.12 EA) and then
+collapsed in shear (Haringx's tensile buckling). Here the stretch alone carries the tension.
 
 with the energy ``U = L0 / 2 (gamma . Cg gamma + kappa . Ck kappa)``, ``Cg = (kGA, kGA, EA)``,
 ``Ck = (EI, EI, GJ)``. The nodal forces and moments are the exact derivatives of U (the
@@ -358,9 +366,13 @@ def _beam_element(aw, ax, ay, az, bw, bx, by, bz, dx, dy, dz, l00, l01, l02, l10
     L20 = r20 * l00 + r21 * l10 + r22 * l20
     L21 = r20 * l01 + r21 * l11 + r22 * l21
     L22 = r20 * l02 + r21 * l12 + r22 * l22
-    g0 = (L00 * dx + L10 * dy + L20 * dz) * il
-    g1 = (L01 * dx + L11 * dy + L21 * dz) * il
-    g2 = (L02 * dx + L12 * dy + L22 * dz) * il - 1.0
+    # chord stretch and direction t = d / |d| (Engesser's strains, see the module docstring)
+    ln = math.sqrt(dx * dx + dy * dy + dz * dz)
+    iln = 1.0 / ln
+    tx, ty, tz = dx * iln, dy * iln, dz * iln
+    g0 = L00 * tx + L10 * ty + L20 * tz  # tilt of the directors D0, D1 from the chord
+    g1 = L01 * tx + L11 * ty + L21 * tz
+    g2 = ln * il - 1.0  # chord stretch - 1
     k0 = (l00 * px + l10 * py + l20 * pz) * il
     k1 = (l01 * px + l11 * py + l21 * pz) * il
     k2 = (l02 * px + l12 * py + l22 * pz) * il
@@ -371,14 +383,15 @@ def _beam_element(aw, ax, ay, az, bw, bx, by, bz, dx, dy, dz, l00, l01, l02, l10
     m1 = ck1 * k1
     m2 = ck2 * k2
     u = 0.5 * Le * (n0 * g0 + n1 * g1 + n2 * g2 + m0 * k0 + m1 * k1 + m2 * k2)
-    # spatial force N = Lam n
-    Nx = L00 * n0 + L01 * n1 + L02 * n2
-    Ny = L10 * n0 + L11 * n1 + L12 * n2
-    Nz = L20 * n0 + L21 * n1 + L22 * n2
-    # g = N x d: derivative of U wrt the midpoint rotation
-    gx = Ny * dz - Nz * dy
-    gy = Nz * dx - Nx * dz
-    gz = Nx * dy - Ny * dx
+    # spatial force N = dU/dd = n2 t + (L0 / |d|) sum_i n_i (D_i - g_i t)
+    sl = Le * iln
+    Nx = n2 * tx + sl * (n0 * (L00 - g0 * tx) + n1 * (L01 - g1 * tx))
+    Ny = n2 * ty + sl * (n0 * (L10 - g0 * ty) + n1 * (L11 - g1 * ty))
+    Nz = n2 * tz + sl * (n0 * (L20 - g0 * tz) + n1 * (L21 - g1 * tz))
+    # g: derivative of U wrt the midpoint rotation, L0 sum_i n_i (D_i x t)
+    gx = Le * (n0 * (L10 * tz - L20 * ty) + n1 * (L11 * tz - L21 * ty))
+    gy = Le * (n0 * (L20 * tx - L00 * tz) + n1 * (L21 * tx - L01 * tz))
+    gz = Le * (n0 * (L00 * ty - L10 * tx) + n1 * (L01 * ty - L11 * tx))
     a00, a01, a02, a10, a11, a12, a20, a21, a22 = _rotmat9(aw, ax, ay, az)
     yx = a00 * gx + a10 * gy + a20 * gz
     yy = a01 * gx + a11 * gy + a21 * gz

@@ -319,10 +319,6 @@ def build_tension(scene: Scene, geo: BeamGeometry | None = None) -> LoadCase:
             d["final_mean_migration_factor_per_mm"] = float(np.nanmean(k1["migration_factor_per_mm"])) \
                 if np.isfinite(k1["migration_factor_per_mm"]).any() else float("nan")
         d["sum_EA_N"] = float(np.sum(per_fibre_mean(EA, geo.element_fibre, F)))
-        # fibres whose axial force reached 90 % of the beam model's tensile limit (they shear instead
-        # of stretching there: see Simulation.tension_limit_ratio)
-        lim = per_fibre_max(sim.tension_limit_ratio(), geo.element_fibre, F)
-        d["final_fibres_at_tension_limit_pct"] = 100.0 * float(np.mean(lim >= 0.9)) if F else 0.0
         return d
 
     return LoadCase(

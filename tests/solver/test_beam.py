@@ -272,3 +272,58 @@ def test_default_threads_only_for_independent_fibres():
     assert not coupled._par
     small = straight(30)
     assert not Simulation(small, bcs=[FixedNodes([0])])._par
+
+
+def _quat_exp(w):
+    """Unit quaternion (w, x, y, z) of the rotation vector w."""
+    th = float(np.linalg.norm(w))
+    if th == 0.0:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    return np.r_[math.cos(th / 2), math.sin(th / 2) * np.asarray(w) / th]
+
+
+def _quat_mul(a, b):
+    aw, av, bw, bv = a[0], a[1:], b[0], b[1:]
+    return np.r_[aw * bw - av @ bv, aw * bv + bw * av + np.cross(av, bv)]
+
+
+def test_element_forces_and_moments_are_the_derivatives_of_its_energy():
+    # one element stretched 20 %, sheared, bent and twisted (rotations of ~0.3 rad at the ends):
+    # the nodal forces are -dU/dx and the moments -dU/dtheta (spatial rotation increments),
+    # checked by central differences; and a tilted section keeps the chord's stretch as its axial
+    # strain (no shedding of tension into shear: the tensile limit of Simo–Reissner strains)
+    from solver._kernels.beam import _beam_forces, element_constants
+    from solver.elements import reference_frames, section_stiffness
+
+    s = straight(1, length=15e-6)
+    lam0 = reference_frames(s.x0, s.elements)
+    cg, ck = section_stiffness(s)
+    C = element_constants(lam0, cg, ck, s.rest_length_m)
+    rng = np.random.default_rng(3)
+    x = s.x0.copy()
+    x[1] = [1.5e-6, -0.8e-6, 18e-6]
+    q = np.array([_quat_exp(rng.normal(0, 0.3, 3)), _quat_exp(rng.normal(0, 0.3, 3))])
+
+    def evaluate(x, q):
+        fe, me = np.zeros((1, 2, 3)), np.zeros((1, 2, 3))
+        nloc, mloc, ue = np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1)
+        _beam_forces(np.ascontiguousarray(x), np.ascontiguousarray(q), s.elements, C, fe, me, nloc, mloc, ue)
+        return fe[0], me[0], nloc[0], float(ue[0])
+
+    f, m, nloc, u = evaluate(x, q)
+    h_x, h_t = 1e-11, 1e-7
+    scale_f, scale_m = np.abs(f).max(), np.abs(m).max()
+    for node in range(2):
+        for k in range(3):
+            dx = np.zeros_like(x)
+            dx[node, k] = h_x
+            du = (evaluate(x + dx, q)[3] - evaluate(x - dx, q)[3]) / (2 * h_x)
+            assert -du == pytest.approx(f[node, k], abs=1e-6 * scale_f)
+            w = np.zeros(3)
+            w[k] = h_t
+            qp, qm = q.copy(), q.copy()
+            qp[node] = _quat_mul(_quat_exp(w), q[node])
+            qm[node] = _quat_mul(_quat_exp(-w), q[node])
+            du = (evaluate(x, qp)[3] - evaluate(x, qm)[3]) / (2 * h_t)
+            assert -du == pytest.approx(m[node, k], abs=1e-6 * scale_m)
+    assert nloc[2] == pytest.approx(cg[0, 2] * (np.linalg.norm(x[1] - x[0]) / 15e-6 - 1.0), rel=1e-12)

@@ -192,9 +192,7 @@ def test_yarn_outputs_per_fibre_migration_diameter_frames(tmp_path):
     assert 20 < d[0] < 40  # centre + ring at ≈10.4 μm of 5 μm fibres: ≈ 31 μm across
     assert len(list((out / "frames").glob("frame_*.vtp"))) >= 2
     assert "final_fibres_above_strength_pct" in (out / "report.md").read_text()
-    # at 2 % strain no fibre is near the beam model's tensile limit (12 % strain for PET); no chatter
-    assert res.summary["final_fibres_at_tension_limit_pct"] == 0.0
-    assert 0.0 <= res.summary["max_high_frequency_share"] < 0.5
+    assert 0.0 <= res.summary["max_high_frequency_share"] < 0.5  # no chatter
 
 
 def test_kill_and_resume_gives_the_uninterrupted_history(tmp_path):

@@ -291,26 +291,20 @@ def test_smooth_runs_have_no_high_frequency_share():
     assert sim.max_high_frequency_share < 0.3
 
 
-def test_tension_beyond_the_beams_shear_limit_is_named():
-    # a shear-deformable beam carries at most N_lim = EA κGA / (EA − κGA) (PET: 0.12 EA): pulled
-    # further its sections tilt instead of stretching; a slightly wavy fibre pulled to 45 % holds
-    # N at the limit, then collapses (near 28 %), and the stop names the limit, not the step
+def test_wavy_fibre_carries_tension_past_the_simo_reissner_limit():
+    # Simo–Reissner strains (axial = D3 . d / L0 - 1) let a stretched section tilt to shed axial
+    # strain: a slightly wavy PET fibre then carried at most EA κGA / (EA − κGA) = 0.12 EA and
+    # collapsed in shear near 28 % (Haringx). With the chord's stretch as axial strain it carries
+    # N = EA ε on to 40 % (solver/_kernels/beam.py)
     n, length = 20, 3e-4
     x = np.zeros((n + 1, 3))
     x[:, 2] = np.linspace(0.0, length, n + 1)
     x[1:-1, :2] += np.random.default_rng(0).normal(0.0, 0.3e-6, (n - 1, 2))
     s = BeamSystem.from_arrays(x, np.c_[np.arange(n), np.arange(1, n + 1)], R, MAT)
-    top = ReferencePoint([n], displacement=SmoothRamp(vector_m=(0, 0, 0.45 * length), duration_s=2e-5))
+    top = ReferencePoint([n], displacement=SmoothRamp(vector_m=(0, 0, 0.4 * length), duration_s=2e-5))
     sim = Simulation(s, bcs=[ReferencePoint([0], fixed=True), top], quasi_static=True)
     ga = MAT.shear_correction * MAT.G12_Pa * math.pi * R**2
-    lim = EA * ga / (EA - ga)
-    u = lambda t: 0.45 * (3 * (t / 2e-5) ** 2 - 2 * (t / 2e-5) ** 3)  # applied strain (smoothstep)
-    sim.run(8e-6)  # 16 % applied
-    f16 = sim.reaction(top)[0][2]
-    sim.run(1e-5)  # 22 % applied: past the limit the sections shear, the tangent stiffness is κGA, not EA
-    f22 = sim.reaction(top)[0][2]
-    assert f16 == pytest.approx(lim, rel=0.1)
-    assert ga < (f22 - f16) / (u(1e-5) - u(8e-6)) < 0.2 * EA  # (measured 0.082 N: 1.4 κGA, 0.15 EA)
-    with pytest.raises(SolverInstability, match="fibre tension at the beam model's limit") as ei:
-        sim.run(2e-5)
-    assert ei.value.suggested_dt_s is None
+    h = sim.run(2.4e-5, n_records=6)
+    assert sim.complete and h["energy_balance_error"].max() < 1e-3
+    assert sim.reaction(top)[0][2] == pytest.approx(0.4 * EA, rel=0.02)  # 3.7x the old limit
+    assert 0.4 * EA > 3 * EA * ga / (EA - ga)
