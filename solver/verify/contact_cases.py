@@ -54,7 +54,7 @@ def _chain_elements(n_nodes, offset=0):
 
 
 # ------------------------------------------------------------------ capstan
-def capstan_case(theta_rad: float, mu: float, *, partner: str = "rigid", elements_per_turn: int = 48,
+def capstan_case(theta_rad: float, mu: float, *, partner: str = "rigid", elements_per_turn: int = 96,
                  fibre_radius_m: float = 0.2e-6, cylinder_radius_m: float = 1e-3, strain: float = 0.02,
                  n_transits: float | None = None, pairing: str = "nodes", smoothing_m: float | None = None) -> dict:
     """Run one capstan case; returns the measured and exact T2/T1 and the relative error.
@@ -64,7 +64,9 @@ def capstan_case(theta_rad: float, mu: float, *, partner: str = "rigid", element
     theta_rad : wrap angle θ [rad]; mu : friction coefficient.
     partner : ``"rigid"`` (a :class:`~solver.walls.RigidCylinder`) or ``"fibre"``
         (a fixed thick fibre of the cylinder's radius, beam-to-beam contact).
-    elements_per_turn : arc discretisation (ln(T2/T1) errs by ~ (2π/n)^2 / 12).
+    elements_per_turn : arc discretisation (ln(T2/T1) errs by ~ (2π/n)^2 / 12). 96: with the
+        chord-stretch strains the tail's steady sliding at θ = 4π, μ = 0.5 was rougher with 48
+        (T2/T1 off by 4.6 % rigid, 2.9 % fibre; 1.5 % and 0.5 % with 96).
     strain : axial strain of the pulled end at slip.
     n_transits : duration of the run in axial wave transits of the fibre (default 100).
     pairing : ``BeamContact`` pairing with ``partner="fibre"`` (``"nodes"`` or ``"groups"``).

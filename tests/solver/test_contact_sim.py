@@ -208,10 +208,11 @@ def test_capstan_fibre_shared_weights_hard_minimum_hops_soft_minimum_closes(monk
     from solver import contact
     from solver.verify.contact_cases import capstan_case
 
+    # (48 elements per turn, the case's earlier default: the hops there trip the energy check)
     monkeypatch.setattr(contact, "group_side_weights", lambda length, r, chain, n: np.full((n, n), 0.5))
     with pytest.raises(SolverInstability, match="energy balance"):
-        capstan_case(np.pi, 0.3, partner="fibre", pairing="groups", smoothing_m=0.0)
-    soft = capstan_case(np.pi, 0.3, partner="fibre", pairing="groups", smoothing_m=1e-7)
+        capstan_case(np.pi, 0.3, partner="fibre", pairing="groups", smoothing_m=0.0, elements_per_turn=48)
+    soft = capstan_case(np.pi, 0.3, partner="fibre", pairing="groups", smoothing_m=1e-7, elements_per_turn=48)
     assert soft["energy_balance_error"] < 1e-5 and soft["error"] < 0.02 and soft["backward_error"] < 0.02
     monkeypatch.undo()
     assert capstan_case(np.pi, 0.3, partner="fibre", pairing="groups")["energy_balance_error"] < 1e-6
