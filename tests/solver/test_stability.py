@@ -162,7 +162,8 @@ class Spring:
     def add_forces(self, t, dt, x, v, f, m):
         d = x[self.node] - self.x0
         f[self.node] -= self.k * d
-        self.e = 0.5 * self.k * float(d @ d)
+        with np.errstate(over="ignore"):  # (the runs meant to blow up reach inf here before the stop)
+            self.e = 0.5 * self.k * float(d @ d)
         if self.gain:  # negative damping: injects energy it does not report
             f += self.gain * self.all_mass[:, None] * v
 
