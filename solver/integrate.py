@@ -653,8 +653,8 @@ class Simulation:
                 self._hf_warned = True
                 logger.warning("%.0f %% of the kinetic energy alternates from step to step at t = %.4g s after %d "
                                "steps: modes vibrate at close to two steps per period (contact chatter in dense "
-                               "contact?); the energy balance error is %.3g. Raise the contact damping "
-                               "([contact] damping_ratio) or lower dt_safety", 100.0 * share, self.t, self.n_steps,
+                               "contact?); the energy balance error is %.3g. Lower dt_safety (or raise the "
+                               "contact damping, [contact] damping_ratio)", 100.0 * share, self.t, self.n_steps,
                                e["energy_balance_error"])
         # energy supplied: work of reference points and loads, initial energy, and what providers
         # put in (their stores and sinks are >= 0; a negative entry, such as a moving wall's or
@@ -713,9 +713,10 @@ class Simulation:
         ``½ m |(v+ + v-)/2|²`` and the alternating part ``½ m |(v+ − v-)/2|²``. A leap-frog mode of
         numerical frequency ω̃ puts the share ``sin²(ω̃ dt / 2)`` of its kinetic energy into the
         alternating part: about 0 for smooth motion, above ``HF_SHARE_WARN`` (0.5) when modes of
-        fewer than four steps per period carry most of the motion. Dense yarns with little
-        contact damping get there (chatter of the penalty springs, which creates energy step by
-        step). NaN when the last step's velocities are not known.
+        fewer than four steps per period carry most of the motion. Dense yarns in long runs get
+        there (chatter of the penalty springs, which creates energy step by step; 51 % on the 1 mm
+        ring-spun yarn at 20 mm/min from 15 % strain). NaN when the last step's velocities are not
+        known.
         """
         parts = self._hf_parts()
         if parts is None:

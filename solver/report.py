@@ -174,7 +174,7 @@ _UNITS_NOTE = {
     "initial_slope_N": "dF/dε over the first part of the curve",
     "added_mass_pct": "mass added by mass scaling, % of the physical mass",
     "max_high_frequency_share": "largest share of the kinetic energy alternating from step to step "
-                                "(chatter; ≪ 0.5 expected, else raise [contact] damping_ratio or lower dt_safety)",
+                                "(chatter; ≪ 0.5 expected, else lower dt_safety or raise [contact] damping_ratio)",
     "wave_transit_time_s": "axial wave transit time L/c over the gauge length at this mass scaling",
     "loading_to_transit_ratio": "loading time / wave transit time; ≳ 100 for a quasi-static run",
     "quasi_static_mass_scaling": "largest mass scaling estimated to be quasi-static (1-2-5 rounded)",
