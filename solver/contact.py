@@ -313,7 +313,7 @@ class BeamContact:
     damping_ratio : float, default 0.1
         Contact damping as a fraction of critical for the pair's effective mass (0: none). The
         scenes use 0.3 (``[contact] damping_ratio``): in dense yarns over tens of thousands of
-        steps it halves the energy that the penalty's step-to-step chatter creates (docs/solver.md,
+        steps it halved the energy that the penalty's step-to-step chatter creates (docs/solver.md,
         "Contact damping and the energy balance of long runs").
     exclusion_radii : float, default 2.0
         Same-fibre segments closer than ``exclusion_radii · (r_i + r_j)`` along

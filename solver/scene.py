@@ -360,11 +360,11 @@ class ContactConfig:
         radius; 0: the hard minimum (the energy balance of dense, dynamic yarns then drifts).
     damping_ratio : float
         Contact damping as a fraction of critical (normal and stick springs; ``damping_ratio`` of
-        :class:`solver.BeamContact`), in [0, 1]. Default 0.3: it damps the penalty springs'
-        high-frequency chatter in dense yarns, which otherwise puts energy into the normal contact
-        step by step. 1 mm ring-spun yarn, μ 0.3, 20 mm/min to 30 % (8,900 steps): energy-balance
-        error 2.05 % with 0.1, 0.92 % with 0.3, force at 30 % 18.96 N both; 0.6 over-damps
-        the explicit step (the leap-frog kinetic energy turns negative).
+        :class:`solver.BeamContact`), in [0, 1]. Default 0.3: it halves the energy that the
+        penalty springs' step-to-step chatter in dense yarns puts into the normal contact. 1 mm
+        ring-spun yarn, μ 0.3, 20 mm/min to 30 % (8,900 steps; the beam strains before the chord
+        stretch): energy-balance error 2.05 % with 0.1, 0.92 % with 0.3, force at 30 % 18.96 N
+        both; 0.6 over-damps the explicit step (the leap-frog kinetic energy turns negative).
     threads : {"auto", "serial", "rebuild", "parallel"}
         Numba threads for contact: ``"auto"`` (default) as ``"parallel"`` for models of at least
         ``solver.contact.PARALLEL_MIN_ELEMENTS`` (2,000) elements when numba has two threads or
