@@ -356,16 +356,13 @@ def _beam_element(aw, ax, ay, az, bw, bx, by, bz, dx, dy, dz, l00, l01, l02, l10
     my = aw * hy + hw * ay + (az * hx - ax * hz)
     mz = aw * hz + hw * az + (ax * hy - ay * hx)
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotmat9(mw, mx, my, mz)
-    # Lam = R lam0
+    # directors D0, D1 of Lam = R lam0 (D2 is not needed: the axial strain is the chord's stretch)
     L00 = r00 * l00 + r01 * l10 + r02 * l20
     L01 = r00 * l01 + r01 * l11 + r02 * l21
-    L02 = r00 * l02 + r01 * l12 + r02 * l22
     L10 = r10 * l00 + r11 * l10 + r12 * l20
     L11 = r10 * l01 + r11 * l11 + r12 * l21
-    L12 = r10 * l02 + r11 * l12 + r12 * l22
     L20 = r20 * l00 + r21 * l10 + r22 * l20
     L21 = r20 * l01 + r21 * l11 + r22 * l21
-    L22 = r20 * l02 + r21 * l12 + r22 * l22
     # chord stretch and direction t = d / |d| (Engesser's strains, see the module docstring)
     ln = math.sqrt(dx * dx + dy * dy + dz * dz)
     iln = 1.0 / ln

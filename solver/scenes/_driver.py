@@ -349,7 +349,7 @@ def _finish(out: Path, scene: Scene, case: LoadCase, status: str, diagnosis: str
     summary["wall_time_s"] = wall_s
     summary["n_steps"] = int(case.sim.n_steps)
     summary["dt_s"] = float(case.sim.dt)
-    summary["max_high_frequency_share"] = float(getattr(case.sim, "max_high_frequency_share", 0.0))
+    summary["max_high_frequency_share"] = float(case.sim.max_high_frequency_share)
     summary.update(case.info)
     _write_status(out, status=status, diagnosis=diagnosis, summary=summary)
     report = write_report(out, scene=scene, status=status, diagnosis=diagnosis, summary=summary,
