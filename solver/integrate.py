@@ -81,6 +81,15 @@ class SolverInstability(RuntimeError):
 _TINY = 1e-300
 #: :meth:`Simulation.high_frequency_share` above which a run warns once (step-to-step chatter)
 HF_SHARE_WARN = 0.5
+#: energy guard (:class:`Simulation` ``energy_guard``): the share of the run (in time, at least
+#: 20 checks) over which the growth of the energy created is measured for the projection ...
+GUARD_WINDOW = 0.05
+#: ... the share of ``energy_tolerance`` the projected error at the end may reach ...
+GUARD_LEVEL = 0.6
+#: ... the factor on ``dt_safety`` of each reduction, and the lowest ``dt_safety`` it goes to,
+#: as a share of its first value (at most ``1 / GUARD_FLOOR`` times the steps)
+GUARD_FACTOR = 0.85
+GUARD_FLOOR = 0.5
 #: element count from which the kernels run in parallel threads (numba prange) by default,
 #: for systems of independent fibres only (no shared node, no reference point, no force
 #: provider): those run over the threads for whole blocks of steps (one barrier per
@@ -123,6 +132,20 @@ class Simulation:
         the shear–rotation mode; reported; the physical bending rotary inertia is 0.5).
     energy_tolerance : float
         Relative energy-balance error that stops the run.
+    energy_guard : bool
+        Once the end time is known (``end_time_s``, or :meth:`run`'s ``t_end_s``), project the
+        energy-balance error to the end of the run at every check, from the growth of the energy
+        created and of the balance's denominator over the last ``GUARD_WINDOW`` of the run. If the
+        projection passes ``GUARD_LEVEL`` times the tolerance, lower ``dt_safety`` (by
+        ``GUARD_FACTOR`` at least, or as far as a creation rate going as dt^2 needs, down to
+        ``GUARD_FLOOR`` times its first value) and judge again over a new window. The energy a
+        dense contact's chatter creates falls with the step: 1 mm ring-spun yarn at 20 mm/min,
+        ``dt_safety`` 0.8 against 0.56, as dt^4 up to 5 % strain and as dt^1.6 from 15 to 20 %.
+        Each reduction is logged; ``dt_safety_reductions`` and
+        ``projected_energy_balance_error`` report them. Without the guard a projection above the
+        tolerance is logged once (the run would stop on the energy check before its end).
+    end_time_s : float, optional
+        End time of the run [s], for the energy projection (set by :meth:`run` when None).
     check_every : int
         Steps between checks (stable step, energy balance, NaN).
     parallel : bool, optional
@@ -150,7 +173,8 @@ class Simulation:
 
     def __init__(self, system: BeamSystem, bcs=(), providers=(), *, mass_scaling=1.0, target_dt_s=None,
                  damping_per_s=0.0, quasi_static=False, dt_safety=0.8, rotary_inertia_scaling=1.0,
-                 energy_tolerance=0.05, check_every=100, dt_s=None, max_kinetic_ratio=None, parallel=None, max_out_of_balance=None):
+                 energy_tolerance=0.05, check_every=100, dt_s=None, max_kinetic_ratio=None, parallel=None,
+                 max_out_of_balance=None, energy_guard=False, end_time_s=None):
         if not isinstance(system, BeamSystem):
             raise InputError(f"system must be a solver.BeamSystem, got {type(system).__name__}")
         self.system = system
@@ -166,6 +190,15 @@ class Simulation:
             raise InputError(f"damping_per_s must be >= 0, got {damping_per_s}")
         self.quasi_static = bool(quasi_static)
         self.energy_tolerance = _pos(energy_tolerance, "energy_tolerance")
+        self.energy_guard = bool(energy_guard)
+        self.end_time_s = None if end_time_s is None else _pos(end_time_s, "end_time_s")
+        self._dt_safety0 = self.dt_safety
+        #: times the energy guard lowered ``dt_safety``
+        self.dt_safety_reductions = 0
+        #: last projection of the energy-balance error to ``end_time_s`` (NaN: not made yet)
+        self.projected_energy_balance_error = math.nan
+        self._eg_samples: list[tuple[float, float, float]] = []  # (t, energy created, denominator)
+        self._eg_warned = False
         if int(check_every) < 1:
             raise InputError(f"check_every must be >= 1, got {check_every}")
         self.check_every = int(check_every)
@@ -578,6 +611,8 @@ class Simulation:
         t_end = float(t_end_s)
         if not math.isfinite(t_end) or t_end < self.t:
             raise InputError(f"t_end_s must be >= the current time {self.t}, got {t_end_s}")
+        if self.end_time_s is None and t_end > 0:
+            self.end_time_s = t_end
         self._start()
         if record_every_s is not None and n_records is not None:
             raise InputError("give record_every_s or n_records, not both")
@@ -646,6 +681,7 @@ class Simulation:
             self._raise(f"energy balance error {e['energy_balance_error']:.3g} above tolerance "
                         f"{self.energy_tolerance:.3g}")
         if judged:
+            self._guard_energy(e, denom)
             share = self._track_high_frequency()
             if share == share and self._hf_n >= 10:  # (NaN: not known; judged from the tenth check)
                 self.max_high_frequency_share = max(self.max_high_frequency_share, share)
@@ -704,6 +740,51 @@ class Simulation:
             self._set_dt(new_dt)
         if self.quasi_static and self.damping_per_s == 0.0:
             self._tune_damping(w0)
+
+    def _guard_energy(self, e: dict, denom: float) -> None:
+        """Project the energy-balance error to ``end_time_s``; lower ``dt_safety`` if it gets too high."""
+        t_end = self.end_time_s
+        if t_end is None or self.forced_dt is not None or not t_end > self.t:
+            return
+        created = e["energy_balance_error"] * denom
+        self._eg_samples.append((self.t, created, denom))
+        window = max(GUARD_WINDOW * t_end, 20 * self.check_every * self.dt)
+        t_old, c_old, d_old = self._eg_samples[0]
+        if self.t - t_old < window or self.t < 2.0 * window:
+            return  # (judged from a tenth of the run: the start's contacts settle first)
+        while len(self._eg_samples) > 2 and self.t - self._eg_samples[1][0] >= window:
+            self._eg_samples.pop(0)  # keep one sample at least a window back
+        t_old, c_old, d_old = self._eg_samples[0]
+        rem = t_end - self.t
+        rate_c = max(0.0, (created - c_old) / (self.t - t_old))
+        rate_d = max(0.0, (denom - d_old) / (self.t - t_old))
+        proj = (created + rate_c * rem) / (denom + rate_d * rem)
+        self.projected_energy_balance_error = proj
+        if proj <= GUARD_LEVEL * self.energy_tolerance:
+            return
+        lowest = GUARD_FLOOR * self._dt_safety0
+        if self.energy_guard and self.dt_safety > lowest * (1.0 + 1e-9):
+            old = self.dt_safety
+            # the rate of creation that would end at the level, and the step for it if the rate goes
+            # as dt^2 (1 mm ring-spun yarn at 20 mm/min, dt_safety 0.8 against 0.56: as dt^4 up to 5 %
+            # strain, as dt^1.6 between 15 and 20 %); at least GUARD_FACTOR, down to the floor
+            allowed = (GUARD_LEVEL * self.energy_tolerance * (denom + rate_d * rem) - created) / rem
+            factor = math.sqrt(allowed / rate_c) if allowed > 0.0 else 0.0
+            self.dt_safety = max(lowest, min(GUARD_FACTOR, factor) * old)
+            self.dt_safety_reductions += 1
+            self._set_dt(self._control_dt())
+            self._eg_samples = [(self.t, created, denom)]  # judge the new step over a new window
+            logger.warning("energy guard: the energy-balance error (%.3g now) is projected to reach %.3g at the end "
+                           "(t = %.4g s), above %.2g of the tolerance %.3g: dt_safety %.3g -> %.3g (dt %.3g s) at t = "
+                           "%.4g s after %d steps", e["energy_balance_error"], proj, t_end, GUARD_LEVEL,
+                           self.energy_tolerance, old, self.dt_safety, self.dt, self.t, self.n_steps)
+        elif not self._eg_warned and proj > self.energy_tolerance:
+            self._eg_warned = True
+            logger.warning("the energy-balance error (%.3g now, at t = %.4g s) is projected to reach %.3g by the end of "
+                           "the run (t = %.4g s), above the tolerance %.3g: the run would stop early. %s",
+                           e["energy_balance_error"], self.t, proj, t_end, self.energy_tolerance,
+                           "dt_safety is at the guard's floor; lower it further or raise [contact] damping_ratio"
+                           if self.energy_guard else "Lower dt_safety or enable energy_guard")
 
     def high_frequency_share(self) -> float:
         """Share of the nodes' translational kinetic energy that alternates from step to step.
@@ -1004,7 +1085,9 @@ class Simulation:
                  qs_damping=self._qs_damping, qs_tau=self._qs_tau, started=self._started,
                  oob=np.array([self._oob_num, self._oob_den, self._oob_t, self._oob_checks, self._w0_min,
                                self._last_oob]),
-                 hf=np.array([self.max_high_frequency_share, self._hf_acc[0], self._hf_acc[1], self._hf_n]))
+                 hf=np.array([self.max_high_frequency_share, self._hf_acc[0], self._hf_acc[1], self._hf_n]),
+                 guard=np.array([self.dt_safety, self.dt_safety_reductions, self.projected_energy_balance_error,
+                                 float(self._eg_warned)]))
         d["providers"] = {getattr(p, "name", str(i)): p.get_state() for i, p in enumerate(self.providers)
                           if callable(getattr(p, "get_state", None))}
         return d
@@ -1037,6 +1120,10 @@ class Simulation:
                 hf = np.asarray(d["hf"], np.float64)
                 self.max_high_frequency_share, self._hf_n = float(hf[0]), int(hf[3])
                 self._hf_acc[:] = hf[1:3]
+            if "guard" in d:  # (the projection's window starts again)
+                g = np.asarray(d["guard"], np.float64)
+                self.dt_safety, self.dt_safety_reductions = float(g[0]), int(g[1])
+                self.projected_energy_balance_error, self._eg_warned = float(g[2]), bool(g[3])
         except KeyError as exc:
             raise InputError(f"state lacks key {exc}") from None
         provs = d.get("providers", {})

@@ -175,6 +175,11 @@ _UNITS_NOTE = {
     "added_mass_pct": "mass added by mass scaling, % of the physical mass",
     "max_high_frequency_share": "largest share of the kinetic energy alternating from step to step "
                                 "(chatter; ≪ 0.5 expected, else lower dt_safety or raise [contact] damping_ratio)",
+    "dt_safety_reductions": "times the energy guard lowered dt_safety to keep the projected energy-balance error "
+                            "below 0.6 of the tolerance ([solver] energy_guard)",
+    "final_dt_safety": "safety factor on the stable step at the end of the run",
+    "projected_energy_balance_error": "energy-balance error projected to the end of the run at the last check "
+                                      "(nan: the run was too short to project)",
     "wave_transit_time_s": "axial wave transit time L/c over the gauge length at this mass scaling",
     "loading_to_transit_ratio": "loading time / wave transit time; ≳ 100 for a quasi-static run",
     "quasi_static_mass_scaling": "largest mass scaling estimated to be quasi-static (1-2-5 rounded)",

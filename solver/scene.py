@@ -533,7 +533,11 @@ class SolverConfig:
     they were measured not to pay), ``"serial"`` or ``"parallel"``; on a shared machine ``"serial"`` avoids thread
     contention. ``rotary_inertia_scaling`` (≥ 1, default 1) multiplies the nodal rotary inertia
     (:class:`solver.Simulation`): it raises the stable step when the shear–rotation or bending
-    mode, not the axial one, limits it; the run's summary reports it.
+    mode, not the axial one, limits it; the run's summary reports it. ``energy_guard`` (default
+    true): when the energy-balance error is projected to pass 0.6 of ``energy_tolerance`` by the
+    end of the run, ``dt_safety`` is lowered step by step (to half its value at most) so that long
+    runs of dense contact finish within the tolerance instead of stopping near their end
+    (:class:`solver.Simulation` ``energy_guard``); the summary reports the reductions.
     """
 
     dt_safety: float = 0.8
@@ -543,9 +547,12 @@ class SolverConfig:
     quasi_static: bool = False
     threads: str = "auto"
     rotary_inertia_scaling: float = 1.0
+    energy_guard: bool = True
 
     def __post_init__(self) -> None:
         s = "solver"
+        if not isinstance(self.energy_guard, bool):
+            raise InputError(f"[solver] energy_guard must be true or false, got {self.energy_guard!r}")
         _num(s, "rotary_inertia_scaling", self.rotary_inertia_scaling, lo=1, unit="(factor ≥ 1)")
         _choice(s, "threads", self.threads, ("auto", "serial", "parallel"))
         _num(s, "dt_safety", self.dt_safety, lo=0, lo_open=True, hi=1)

@@ -41,6 +41,7 @@ def simulation_kwargs(scene: Scene) -> dict:
         damping_per_s=scene.load.damping_per_s,
         dt_safety=s.dt_safety,
         energy_tolerance=s.energy_tolerance,
+        energy_guard=s.energy_guard,
         check_every=s.check_every,
         quasi_static=s.quasi_static,
         rotary_inertia_scaling=s.rotary_inertia_scaling,

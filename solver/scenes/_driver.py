@@ -222,6 +222,8 @@ def run_case(
 
     case = build(scene)
     sim = case.sim
+    if sim.end_time_s is None:
+        sim.end_time_s = case.t_end_s  # (the energy guard's projection)
     n_rec = scene.output.records
     t_rec = np.linspace(0.0, case.t_end_s, n_rec + 1)
     strain_rec = np.array([case.strain_of_t(t) for t in t_rec])
@@ -350,6 +352,9 @@ def _finish(out: Path, scene: Scene, case: LoadCase, status: str, diagnosis: str
     summary["n_steps"] = int(case.sim.n_steps)
     summary["dt_s"] = float(case.sim.dt)
     summary["max_high_frequency_share"] = float(case.sim.max_high_frequency_share)
+    summary["dt_safety_reductions"] = int(case.sim.dt_safety_reductions)
+    summary["final_dt_safety"] = float(case.sim.dt_safety)
+    summary["projected_energy_balance_error"] = float(case.sim.projected_energy_balance_error)
     summary.update(case.info)
     _write_status(out, status=status, diagnosis=diagnosis, summary=summary)
     report = write_report(out, scene=scene, status=status, diagnosis=diagnosis, summary=summary,

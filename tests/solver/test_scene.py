@@ -86,6 +86,7 @@ def test_examples_validate(examples):
         ({"contact": {"threads": "gpu"}}, "[contact] threads = 'gpu' is not allowed; use one of: 'auto', 'serial'"),
         ({"contact": {"damping_ratio": 1.5}}, "[contact] damping_ratio must be ≤ 1"),
         ({"contact": {"damping_ratio": -0.1}}, "[contact] damping_ratio must be ≥ 0"),
+        ({"solver": {"energy_guard": "yes"}}, "[solver] energy_guard must be true or false"),
         ({"material": {"name": "steel"}}, "[material] name = 'steel' is not allowed; use one of: 'PET', 'carbon'"),
         ({"material": {"E1_Pa": 0}}, "[material] E1_Pa must be > 0"),
         ({"geometry": {"helix": {"n_fibres": 0}}}, "[geometry.helix] n_fibres must be ≥ 1"),
@@ -179,3 +180,12 @@ def test_contact_damping_key_reaches_the_contact_provider():
     for zeta in (0.0, 0.3, 1.0):
         (prov,) = contact_providers(scene_from_dict({"geometry": {"helix": {}}, "contact": {"damping_ratio": zeta}}), 1.0)
         assert prov.damping_ratio == zeta
+
+
+def test_energy_guard_key_reaches_the_simulation():
+    from solver.scenes._common import simulation_kwargs
+
+    assert scene_from_dict({"geometry": {"helix": {}}}).solver.energy_guard is True  # the scenes' default
+    for on in (True, False):
+        kw = simulation_kwargs(scene_from_dict({"geometry": {"helix": {}}, "solver": {"energy_guard": on}}))
+        assert kw["energy_guard"] is on

@@ -309,3 +309,74 @@ def test_wavy_fibre_carries_tension_past_the_simo_reissner_limit():
     assert sim.complete and h["energy_balance_error"].max() < 1e-3
     assert sim.reaction(top)[0][2] == pytest.approx(0.4 * EA, rel=0.02)  # 3.7x the old limit
     assert 0.4 * EA > 3 * EA * ga / (EA - ga)
+
+
+class _DtError:
+    """A stand-in for the energy a dense contact's chatter creates: books a store growing as
+    ``c (dt / dt0)^4 (t / T)^2`` per unit time that no force did work for (the measured chatter
+    energy goes as dt^4)."""
+
+    name = "dterr"
+
+    def __init__(self, c_J, dt0_s, T_s):
+        self.c, self.dt0, self.T, self.e = c_J, dt0_s, T_s, 0.0
+
+    def prepare(self, system, node_mass_kg):
+        pass
+
+    def add_forces(self, t, dt, x, v, f, m):
+        self.e += self.c * (dt / self.dt0) ** 4 * (t / self.T) ** 2 * dt / self.T
+
+    def stable_dt(self):
+        return math.inf
+
+    def energies(self):
+        return {"dterr_J": self.e}
+
+    def outputs(self):
+        return {}
+
+    def get_state(self):
+        return {"e": self.e}
+
+    def set_state(self, d):
+        self.e = d["e"]
+
+
+def test_energy_guard_lowers_the_step_so_a_long_run_finishes_within_tolerance(caplog):
+    T = 2e-6
+    dt0 = tension(10, 1e-4, 1e-2, T, kind="rate")[1].dt
+
+    def run(guard):
+        top, sim = tension(10, 1e-4, 1e-2, T, kind="rate", providers=[_DtError(6e-10, dt0, T)], check_every=5,
+                           energy_guard=guard)
+        return sim
+
+    sim = run(False)  # unguarded: warned of the projection, then stopped on the energy check
+    with caplog.at_level("WARNING", logger="solver.integrate"):
+        with pytest.raises(SolverInstability, match="energy balance error"):
+            sim.run(T, n_records=4)
+    assert "projected to reach" in caplog.text and "would stop early" in caplog.text
+    assert sim.dt_safety_reductions == 0 and sim.dt_safety == 0.8
+    caplog.clear()
+    sim = run(True)
+    with caplog.at_level("WARNING", logger="solver.integrate"):
+        h = sim.run(T, n_records=4)
+    assert "energy guard" in caplog.text
+    assert sim.dt_safety_reductions >= 1
+    assert 0.4 <= sim.dt_safety < 0.8  # (the floor: half the first value)
+    assert h["energy_balance_error"][-1] < 0.6 * sim.energy_tolerance
+    assert sim.projected_energy_balance_error == pytest.approx(h["energy_balance_error"][-1], rel=0.05)
+    # a checkpoint keeps the lowered step
+    top, sim2 = tension(10, 1e-4, 1e-2, T, kind="rate", providers=[_DtError(6e-10, dt0, T)], check_every=5,
+                        energy_guard=True)
+    sim2.set_state(sim.get_state())
+    assert (sim2.dt_safety, sim2.dt_safety_reductions) == (sim.dt_safety, sim.dt_safety_reductions)
+
+
+def test_energy_guard_leaves_a_clean_run_alone():
+    top, sim = tension(10, 1e-4, 1e-2, 2e-6, kind="rate", check_every=5, energy_guard=True)
+    h = sim.run(2e-6, n_records=4)
+    assert sim.dt_safety_reductions == 0 and sim.dt_safety == 0.8
+    assert sim.projected_energy_balance_error < 1e-3
+    assert h["energy_balance_error"][-1] < 1e-3
