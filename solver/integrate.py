@@ -763,13 +763,14 @@ class Simulation:
         if proj <= GUARD_LEVEL * self.energy_tolerance:
             return
         lowest = GUARD_FLOOR * self._dt_safety0
-        if self.energy_guard and self.dt_safety > lowest * (1.0 + 1e-9):
+        growing = rate_c * rem > 0.2 * (created + rate_c * rem)  # (a smaller step cannot undo what was created)
+        if self.energy_guard and growing and self.dt_safety > lowest * (1.0 + 1e-9):
             old = self.dt_safety
             # the rate of creation that would end at the level, and the step for it if the rate goes
             # as dt^2 (1 mm ring-spun yarn at 20 mm/min, dt_safety 0.8 against 0.56: as dt^4 up to 5 %
             # strain, as dt^1.6 between 15 and 20 %); at least GUARD_FACTOR, down to the floor
             allowed = (GUARD_LEVEL * self.energy_tolerance * (denom + rate_d * rem) - created) / rem
-            factor = math.sqrt(allowed / rate_c) if allowed > 0.0 else 0.0
+            factor = math.sqrt(allowed / rate_c) if allowed > 0.0 and rate_c > 0.0 else 0.0
             self.dt_safety = max(lowest, min(GUARD_FACTOR, factor) * old)
             self.dt_safety_reductions += 1
             self._set_dt(self._control_dt())
@@ -783,7 +784,8 @@ class Simulation:
             logger.warning("the energy-balance error (%.3g now, at t = %.4g s) is projected to reach %.3g by the end of "
                            "the run (t = %.4g s), above the tolerance %.3g: the run would stop early. %s",
                            e["energy_balance_error"], self.t, proj, t_end, self.energy_tolerance,
-                           "dt_safety is at the guard's floor; lower it further or raise [contact] damping_ratio"
+                           ("dt_safety is at the guard's floor; lower it further or raise [contact] damping_ratio"
+                            if growing else "The error was made earlier in the run and grows little now")
                            if self.energy_guard else "Lower dt_safety or enable energy_guard")
 
     def high_frequency_share(self) -> float:
