@@ -105,6 +105,7 @@ geo = scene_geometry(scene)
 t_geo = time.perf_counter() - t0
 case = build_tension(scene, geo)
 sim = case.sim
+sim.end_time_s = case.t_end_s  # (the energy guard's projection, as in `solver run`)
 t_build = time.perf_counter() - t0
 c = sim.providers[0] if sim.providers else None
 warm = 20
@@ -146,7 +147,8 @@ if sys.argv[8] == "full" and c is not None:  # on to 30 %: count and time the re
                 print(f"progress strain {case.strain_of_t(sim.t):.4f} steps {warm + n_steps + k} "
                       f"wall_min {(time.perf_counter() - tw0 + w) / 60:.2f} cpu_min {(time.process_time() - tc0 + wc) / 60:.2f} "
                       f"rebuilds {int(c.n_rebuilds)} partial {int(getattr(c, 'n_partial_rebuilds', 0))} "
-                      f"pairs {c.n_pairs} active {c.n_active} energy_err {eg['energy_balance_error']:.3e}",
+                      f"pairs {c.n_pairs} active {c.n_active} energy_err {eg['energy_balance_error']:.3e} "
+                      f"dt_safety {sim.dt_safety:.3g} projected_err {sim.projected_energy_balance_error:.3g}",
                       file=sys.stderr, flush=True)
             if time.perf_counter() - tw0 > 60.0 * max_min:
                 stop = f"wall-time cap of {max_min:g} min"
@@ -158,7 +160,8 @@ if sys.argv[8] == "full" and c is not None:  # on to 30 %: count and time the re
     full = {"full_steps": warm + n_steps + k, "full_rebuilds": n_rb_warm - 1 + n_rb0 + int(c.n_rebuilds) - n0,
             "full_cpu_s": time.process_time() - tc0 + wc, "full_wall_s": time.perf_counter() - tw0 + w, "full_rebuild_cpu_s": rb_cpu[0],
             "full_rebuilds_timed": int(c.n_rebuilds) - n0, "full_strain": case.strain_of_t(sim.t), "full_stop": stop,
-            "full_partial": int(getattr(c, "n_partial_rebuilds", 0))}
+            "full_partial": int(getattr(c, "n_partial_rebuilds", 0)), "full_dt_safety": sim.dt_safety,
+            "full_guard_reductions": sim.dt_safety_reductions}
     e_end = sim.energies()
     full.update(full_energy_err=e_end["energy_balance_error"], full_ke_ratio=e_end["kinetic_internal_ratio"],
                 full_rss_MB=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
