@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--workers must be ≥ 1, got {args.workers}")
     out = args.resume or args.out
     bar = None
-    progress = None
+    progress = on_record = None
     if not args.no_progress:
         from tqdm import tqdm
 
@@ -49,9 +49,20 @@ def run(args: argparse.Namespace) -> int:
             bar.n = int(round(1000 * frac))
             bar.refresh()
 
+        first_dt_safety: list[float] = []
+
+        def on_record(d: dict) -> None:  # the energy balance beside the bar: a long run shows how it goes
+            first_dt_safety[:] = first_dt_safety or [d["dt_safety"]]
+            post = f"{d['strain_label']} {100 * d['strain']:.1f} %, energy error {100 * d['energy_balance_error']:.2f} %"
+            if d["projected_energy_balance_error"] == d["projected_energy_balance_error"]:  # (not NaN)
+                post += f" (at the end: {100 * d['projected_energy_balance_error']:.2f} %)"
+            if d["dt_safety"] < first_dt_safety[0]:
+                post += f", dt_safety lowered to {d['dt_safety']:.3g}"
+            bar.set_postfix_str(post, refresh=True)
+
     try:
         res = run_scene(args.scene, out, resume=bool(args.resume), scheduler=args.scheduler,
-                        n_workers=args.workers, progress=progress)
+                        n_workers=args.workers, progress=progress, on_record=on_record)
     finally:
         if bar is not None:
             bar.close()

@@ -64,6 +64,7 @@ def run_scene(
     n_workers: int | None = None,
     progress: Callable[[float], None] | None = None,
     base_dir: str | os.PathLike | None = None,
+    on_record: Callable[[dict], None] | None = None,
 ) -> RunResult:
     """Run a scene (or a sweep of scenes) into a results folder.
 
@@ -83,6 +84,10 @@ def run_scene(
         ``progress(fraction)`` as the run (or the sweep) advances.
     base_dir : str or PathLike, optional
         Folder that relative file paths of a dict scene refer to (default the working folder).
+    on_record : callable, optional
+        ``on_record(dict)`` after each record of a single run (not a sweep): ``strain``,
+        ``energy_balance_error``, ``projected_energy_balance_error`` and ``dt_safety`` (the CLI shows
+        them beside its progress bar).
 
     Returns
     -------
@@ -114,7 +119,7 @@ def run_scene(
             scene = load_scene(scene_or_path)
     if _is_sweep(scene):
         return _run_sweep(scene, out, resume=resume, scheduler=scheduler, n_workers=n_workers, progress=progress)
-    return run_case(scene, builder(scene.load.kind), out, resume=resume, progress=progress)
+    return run_case(scene, builder(scene.load.kind), out, resume=resume, progress=progress, on_record=on_record)
 
 
 def _sweep_tasks(scene: Scene):

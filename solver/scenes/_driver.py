@@ -174,6 +174,7 @@ def run_case(
     resume: bool = False,
     progress: Callable[[float], None] | None = None,
     interrupt_after_records: int | None = None,
+    on_record: Callable[[dict], None] | None = None,
 ) -> RunResult:
     """Run one load case into ``out_dir`` (see the module docstring).
 
@@ -191,6 +192,9 @@ def run_case(
         ``progress(fraction)`` after each record (the CLI draws a bar with it).
     interrupt_after_records : int, optional
         Testing aid: raise KeyboardInterrupt after this many records of this session.
+    on_record : callable, optional
+        ``on_record(dict)`` after each record: ``strain`` (and ``strain_label``), ``energy_balance_error``,
+        ``projected_energy_balance_error`` (NaN until projected) and ``dt_safety``.
 
     Returns
     -------
@@ -315,6 +319,11 @@ def run_case(
                 maybe_checkpoint()
             if progress is not None:
                 progress((k + 1) / (n_rec + 1))
+            if on_record is not None:
+                on_record({"strain": float(row["strain"]), "strain_label": case.strain_label,
+                        "energy_balance_error": float(sim.energies()["energy_balance_error"]),
+                        "projected_energy_balance_error": float(sim.projected_energy_balance_error),
+                        "dt_safety": float(sim.dt_safety)})
             done_this_session += 1
             if interrupt_after_records is not None and done_this_session >= interrupt_after_records:
                 raise KeyboardInterrupt
