@@ -49,14 +49,11 @@ def run(args: argparse.Namespace) -> int:
             bar.n = int(round(1000 * frac))
             bar.refresh()
 
-        first_dt_safety: list[float] = []
-
         def on_record(d: dict) -> None:  # the energy balance beside the bar: a long run shows how it goes
-            first_dt_safety[:] = first_dt_safety or [d["dt_safety"]]
             post = f"{d['strain_label']} {100 * d['strain']:.1f} %, energy error {100 * d['energy_balance_error']:.2f} %"
             if d["projected_energy_balance_error"] == d["projected_energy_balance_error"]:  # (not NaN)
                 post += f" (at the end: {100 * d['projected_energy_balance_error']:.2f} %)"
-            if d["dt_safety"] < first_dt_safety[0]:
+            if d["dt_safety_reductions"]:
                 post += f", dt_safety lowered to {d['dt_safety']:.3g}"
             bar.set_postfix_str(post, refresh=True)
 

@@ -85,9 +85,9 @@ def run_scene(
     base_dir : str or PathLike, optional
         Folder that relative file paths of a dict scene refer to (default the working folder).
     on_record : callable, optional
-        ``on_record(dict)`` after each record of a single run (not a sweep): ``strain``,
-        ``energy_balance_error``, ``projected_energy_balance_error`` and ``dt_safety`` (the CLI shows
-        them beside its progress bar).
+        ``on_record(dict)`` after each record of a single run (not a sweep), with ``strain``,
+        ``strain_label``, ``energy_balance_error``, ``projected_energy_balance_error`` (NaN until
+        projected), ``dt_safety`` and ``dt_safety_reductions`` (the CLI shows them beside its bar).
 
     Returns
     -------

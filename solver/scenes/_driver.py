@@ -194,7 +194,8 @@ def run_case(
         Testing aid: raise KeyboardInterrupt after this many records of this session.
     on_record : callable, optional
         ``on_record(dict)`` after each record: ``strain`` (and ``strain_label``), ``energy_balance_error``,
-        ``projected_energy_balance_error`` (NaN until projected) and ``dt_safety``.
+        ``projected_energy_balance_error`` (NaN until projected), ``dt_safety`` and
+        ``dt_safety_reductions`` (the energy guard's).
 
     Returns
     -------
@@ -321,9 +322,9 @@ def run_case(
                 progress((k + 1) / (n_rec + 1))
             if on_record is not None:
                 on_record({"strain": float(row["strain"]), "strain_label": case.strain_label,
-                        "energy_balance_error": float(sim.energies()["energy_balance_error"]),
-                        "projected_energy_balance_error": float(sim.projected_energy_balance_error),
-                        "dt_safety": float(sim.dt_safety)})
+                           "energy_balance_error": float(sim.energies()["energy_balance_error"]),
+                           "projected_energy_balance_error": float(sim.projected_energy_balance_error),
+                           "dt_safety": float(sim.dt_safety), "dt_safety_reductions": int(sim.dt_safety_reductions)})
             done_this_session += 1
             if interrupt_after_records is not None and done_this_session >= interrupt_after_records:
                 raise KeyboardInterrupt
