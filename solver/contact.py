@@ -34,7 +34,14 @@ Model
   elements searched), broad phase 19.3 -> 12.3 ms per step serial, 15.6 -> 10.2 with threads.
 * Narrow phase: closest points of the two centreline segments (robust for
   parallel and crossing segments), gap ``g = d - r_i - r_j`` with one contact
-  radius per fibre chain (:func:`contact_radii`).
+  radius per fibre chain (:func:`contact_radii`). With ``pairing="groups"``,
+  segments within 10° of parallel take their contact point at the middle of their
+  overlap instead (blended into the closest points from 5.7° to 10°:
+  ``ct2fibre._shared._segment_kernels.segment_contact_point``). Their closest points
+  would flip from one end of the overlap to the other as the tilt changes sign, and
+  in a dense yarn that see-saw created nearly all the energy of long runs (1 mm
+  ring-spun yarn at 20 mm/min: 1.36 % → 1e-5 at 30 %). The forces include the
+  term of the moving point, ``f (n · d1) ds/dx``, so they stay conservative.
 * Which pairs act (``pairing``): ``"nodes"`` rules (a contact clamped to a node
   shared by two elements counts once; at a concave kink the two neighbouring minima
   near the node count as one, the deeper, while their feet lie within a quarter
@@ -527,7 +534,7 @@ class BeamContact:
             x0, np.zeros_like(x0), self._el, self._r, self._m, self._pairs, self._g_start, self._g_ent, self._grp_a,
             self._grp_b, self._g_mark, self._sw_a, self._sw_b, self._groups, self._drop, self._nbr, self._ut, self._slip, self._off,
             1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, self._p_fn, self._p_ft, self._p_n, self._p_s, self._p_t, self._p_gap,
-            self._p_fd, self._g_ref, self._disp_el, 1.0, self._work, self._slots, self._smooth)[0]
+            self._p_fd, self._g_ref, self._disp_el, 1.0, self._work, self._slots, self._smooth, self._p_fel)[0]
 
     def _unbias_offsets(self, x0: np.ndarray) -> None:
         """Offsets for stress-free initial contact under the soft group minimum.
@@ -583,7 +590,8 @@ class BeamContact:
             self.stiffness_N_m, self.tangential_stiffness_N_m, self.damping_ratio,
             self.friction_static, self.friction, float(dt),
             self._p_fn, self._p_ft, self._p_n, self._p_s, self._p_t, self._p_gap, self._p_fd,
-            self._g_ref, self._disp_el, self._sigma, self._work, self._slots, self._smooth)  # pairs provably apart since the build: skipped
+            self._g_ref, self._disp_el, self._sigma, self._work, self._slots, self._smooth,
+            self._p_fel)  # pairs provably apart since the build: skipped
         e_d += e_d1  # this step's first half and the previous step's second half
         e_f += e_f1
         self._w_prev = w
@@ -593,11 +601,11 @@ class BeamContact:
         self._e_off += e_o
         if f.dtype == np.float64 and f.flags.c_contiguous:
             self.n_active = _k._scatter_forces(self._el, self._pairs, self._p_fn, self._p_ft, self._p_n,
-                                               self._p_s, self._p_t, f)
+                                               self._p_s, self._p_t, f, x, self._p_fel, self._groups)
         else:
             tmp = np.zeros(f.shape)
             self.n_active = _k._scatter_forces(self._el, self._pairs, self._p_fn, self._p_ft, self._p_n,
-                                               self._p_s, self._p_t, tmp)
+                                               self._p_s, self._p_t, tmp, x, self._p_fel, self._groups)
             f += tmp
         t2 = time.perf_counter()
         self.search_time_s += t1 - t0
@@ -763,6 +771,7 @@ class BeamContact:
         self._p_t = self._pooled("p_t", (p,), np.float64, 0.0)
         self._p_gap = self._pooled("p_gap", (p,), np.float64, np.nan)
         self._p_fd = self._pooled("p_fd", (p,), np.float64, 0.0)
+        self._p_fel = self._pooled("p_fel", (p,), np.float64, 0.0)  # elastic part of p_fn (the scatter's term)
         self._g_ref = np.zeros(p)  # gaps at the last build [m] (filled by _rebuild / set_state)
         self._work = self._pooled("work", (2, p), np.float64, None)  # scratch of the pair kernel
         self._slots = self._pooled("slots", (2 * p, 2), np.float64, None)  # (per pair end, for the groups)

@@ -34,6 +34,7 @@ from numba import njit, prange  # noqa: F401  (prange: serial range in non-paral
 
 from ct2fibre._shared._segment_kernels import PARALLEL_SIN2 as _PARALLEL_SIN2
 from ct2fibre._shared._segment_kernels import segment_closest_params as _closest_params
+from ct2fibre._shared._segment_kernels import segment_contact_point as _contact_point
 from ct2fibre._shared._segment_kernels import segment_pair_distance as _segment_pair_distance
 
 from ._twin import parallel_twin
@@ -588,7 +589,7 @@ def _pair_forces(
     nbr_node,
     ut, slip, off, off_weight, off_weight_prev,
     kn, kt, zeta, mu_s, mu_k, dt,
-    p_fn, p_ft, p_n, p_s, p_t, p_gap, p_fd, g_ref, disp_el, sigma, work, slots, smooth,
+    p_fn, p_ft, p_n, p_s, p_t, p_gap, p_fd, g_ref, disp_el, sigma, work, slots, smooth, p_fel,
 ):
     """Penalty normal force, contact damping and Coulomb friction for each candidate pair.
 
@@ -716,8 +717,12 @@ def _pair_forces(
         a1 = elements[i, 1]
         b0 = elements[j, 0]
         b1 = elements[j, 1]
-        s, t = _closest_params(x[a0, 0], x[a0, 1], x[a0, 2], x[a1, 0], x[a1, 1], x[a1, 2],
-                               x[b0, 0], x[b0, 1], x[b0, 2], x[b1, 0], x[b1, 1], x[b1, 2])
+        if use_groups:  # contact points: nearly parallel pairs at the middle of their overlap
+            s, t, _ = _contact_point(x[a0, 0], x[a0, 1], x[a0, 2], x[a1, 0], x[a1, 1], x[a1, 2],
+                                     x[b0, 0], x[b0, 1], x[b0, 2], x[b1, 0], x[b1, 1], x[b1, 2], False)
+        else:  # (the node rules work on the exact closest points)
+            s, t = _closest_params(x[a0, 0], x[a0, 1], x[a0, 2], x[a1, 0], x[a1, 1], x[a1, 2],
+                                   x[b0, 0], x[b0, 1], x[b0, 2], x[b1, 0], x[b1, 1], x[b1, 2])
         if s < _SNAP:
             s = 0.0
         elif s > 1.0 - _SNAP:
@@ -903,6 +908,7 @@ def _pair_forces(
                     and ut[k, 2] == 0.0 and p_ft[k, 0] == 0.0 and p_ft[k, 1] == 0.0 and p_ft[k, 2] == 0.0):
                 continue  # nothing to reset (most pairs apart: no stores)
             qf = 0.5 * kt * (ut[k, 0] ** 2 + ut[k, 1] ** 2 + ut[k, 2] ** 2)  # stick spring released
+            p_fel[k] = 0.0
             p_fn[k] = 0.0
             p_fd[k] = 0.0
             p_ft[k, 0] = 0.0
@@ -939,6 +945,7 @@ def _pair_forces(
             if fn < 0.0:  # no adhesion: damping may not pull
                 f_d = -f_el
                 fn = 0.0
+            p_fel[k] = f_el  # (the scatter adds its moving contact point's term)
             p_fn[k] = fn
             p_fd[k] = f_d
             qe = 0.0 if soft else 0.5 * kw * geff[k] * geff[k]  # (soft: e_grp)
@@ -1189,8 +1196,15 @@ def _side_weights(pairs, elem_chain, weight, out):
 
 
 @njit(cache=True)
-def _scatter_forces(elements, pairs, p_fn, p_ft, p_n, p_s, p_t, f):
-    """Add the pair forces to the nodes (serial, deterministic). Returns the number of active pairs."""
+def _scatter_forces(elements, pairs, p_fn, p_ft, p_n, p_s, p_t, f, x, p_fel, moving):
+    """Add the pair forces to the nodes (serial, deterministic). Returns the number of active pairs.
+
+    With ``moving`` (the group pairing: nearly parallel pairs take their contact point at the
+    middle of their overlap, :func:`segment_contact_point`), the elastic force ``p_fel`` also acts
+    through the contact point's own motion: ``p_fel (n · (a1 - a0)) ds/dx`` on the four nodes, the
+    term of the gap's gradient that the fixed-point forces leave out (without it the contact is not
+    conservative: two kinked chains sliding along each other ended with a 31 % energy error).
+    """
     n_act = 0
     for k in range(pairs.shape[0]):
         fn = p_fn[k]
@@ -1201,12 +1215,27 @@ def _scatter_forces(elements, pairs, p_fn, p_ft, p_n, p_s, p_t, f):
         j = pairs[k, 1]
         s = p_s[k]
         t = p_t[k]
+        a0 = elements[i, 0]
+        a1 = elements[i, 1]
+        b0 = elements[j, 0]
+        b1 = elements[j, 1]
         for d in range(3):
             fd = fn * p_n[k, d] + p_ft[k, d]
-            f[elements[i, 0], d] += (1.0 - s) * fd
-            f[elements[i, 1], d] += s * fd
-            f[elements[j, 0], d] -= (1.0 - t) * fd
-            f[elements[j, 1], d] -= t * fd
+            f[a0, d] += (1.0 - s) * fd
+            f[a1, d] += s * fd
+            f[b0, d] -= (1.0 - t) * fd
+            f[b1, d] -= t * fd
+        if moving and p_fel[k] != 0.0:
+            _, _, g = _contact_point(x[a0, 0], x[a0, 1], x[a0, 2], x[a1, 0], x[a1, 1], x[a1, 2],
+                                     x[b0, 0], x[b0, 1], x[b0, 2], x[b1, 0], x[b1, 1], x[b1, 2], True)
+            cm = p_fel[k] * (p_n[k, 0] * (x[a1, 0] - x[a0, 0]) + p_n[k, 1] * (x[a1, 1] - x[a0, 1])
+                             + p_n[k, 2] * (x[a1, 2] - x[a0, 2]))
+            if cm != 0.0:
+                for d in range(3):
+                    f[a0, d] += cm * g[d]
+                    f[a1, d] += cm * g[3 + d]
+                    f[b0, d] += cm * g[6 + d]
+                    f[b1, d] += cm * g[9 + d]
     return n_act
 
 

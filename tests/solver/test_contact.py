@@ -398,9 +398,10 @@ def test_gap_bounds_are_lower_bounds_and_skipping_changes_nothing():
                     np.zeros(n_p), np.zeros(n_p), False, a["drop_end"], a["nbr_node"], st["ut"], st["slip"], st["off"],
                     1.0, 1.0, 1e3, 5e2, 0.1, 0.3, 0.3, 1e-8, st["p_fn"], st["p_ft"], st["p_n"], st["p_s"], st["p_t"],
                     st["p_gap"], st["p_fd"])
-            e = (K._pair_forces(*args, g_ref, disp_el, sigma, np.empty((6, n_p)), np.empty((2, 1)), 0.0) if bounds
+            e = (K._pair_forces(*args, g_ref, disp_el, sigma, np.empty((6, n_p)), np.empty((2, 1)), 0.0,
+                                np.zeros(n_p)) if bounds
                  else K._pair_forces(*args, np.full(n_p, -np.inf), np.zeros(len(el)), 1.0, np.empty((6, n_p)),
-                                     np.empty((2, 1)), 0.0))
+                                     np.empty((2, 1)), 0.0, np.zeros(n_p)))
             res.append((e, st))
         (e0, s0), (e1, s1) = res
         assert e0 == e1
@@ -692,3 +693,49 @@ def test_partial_rebuilds_hold_every_contact_and_give_the_full_rebuilds_forces(m
     assert c.n_partial_rebuilds >= 5 and c.n_rebuilds > c.n_partial_rebuilds  # partial ones, and the first full one
     assert full_only.n_partial_rebuilds == 0 and n_touch > 100
     assert c._credit.min() >= 0.0 and c._credit.max() <= 0.5 * skin
+
+
+def _segments(rng, ang):
+    """Two 15 μm segments about 10 μm apart at angle ``ang`` [rad], jittered (12 coordinates)."""
+    d = np.array([np.cos(ang), np.sin(ang) * np.cos(rng.uniform(0, 6.28)), np.sin(ang) * np.sin(rng.uniform(0, 6.28))])
+    q0 = np.array([rng.uniform(-12, 12), rng.uniform(8, 11), rng.uniform(-2, 2)])
+    return np.concatenate([np.zeros(3), [15.0, 0, 0], q0, q0 + 15 * d]) + rng.normal(size=12) * 0.3
+
+
+def test_contact_point_of_nearly_parallel_segments_is_the_overlap_middle_and_its_gradient_exact():
+    from ct2fibre._shared._segment_kernels import segment_closest_params, segment_contact_point
+
+    rng = np.random.default_rng(1)
+    # parallel, overlapping over [5, 15] of the first: the middle, s = 10 / 15; crossing: the exact points
+    s, t, g = segment_contact_point(0, 0, 0, 15, 0, 0, 5, 10, 0, 20, 10, 0, True)
+    assert (s, t) == pytest.approx((2 / 3, 1 / 3)) and g[9] == pytest.approx(0.0, abs=1e-12)
+    X = np.array([0, 0, 0, 15, 0, 0, 7, -5, 10, 7, 8, 10.0])
+    assert segment_contact_point(*X, False)[:2] == segment_closest_params(*X)
+    worst = {"mid": 0.0, "blend": 0.0}
+    for _ in range(300):  # ds/dx against central differences, below 5.7° and in the blend to 10°
+        X = _segments(rng, rng.choice([0.0, 0.03, 0.08, 0.12, 0.15]))
+        d, e = X[3:6] - X[:3], X[9:] - X[6:9]
+        sin2 = 1 - (d @ e) ** 2 / (d @ d) / (e @ e)
+        if sin2 >= 3e-2:
+            assert segment_contact_point(*X, True)[2] == (0.0,) * 12  # exact points: no such term
+            continue
+        g = np.array(segment_contact_point(*X, True)[2])
+        fd = np.array([(segment_contact_point(*(X + 1e-6 * u), False)[0]
+                        - segment_contact_point(*(X - 1e-6 * u), False)[0]) / 2e-6 for u in np.eye(12)])
+        key = "mid" if sin2 < 1e-2 else "blend"
+        worst[key] = max(worst[key], float(np.abs(g - fd).max()))
+    assert worst["mid"] < 1e-7 and worst["blend"] < 1e-6, worst
+
+
+def test_contact_point_moves_continuously_through_the_blend():
+    from ct2fibre._shared._segment_kernels import segment_contact_point
+
+    # tilt the second segment in the plane from 0 to 14° (through 5.7° and 10°): no jump in s or t
+    prev = None
+    for ang in np.linspace(0.0, 0.25, 2001):
+        q0 = np.array([4.0, 10.0, 0.0])
+        s, t, _ = segment_contact_point(0, 0, 0, 15, 0, 0, *q0, *(q0 + 15 * np.array([np.cos(ang), -np.sin(ang), 0])),
+                                        False)
+        if prev is not None:
+            assert abs(s - prev[0]) < 2e-3 and abs(t - prev[1]) < 2e-3, ang
+        prev = (s, t)
