@@ -83,6 +83,27 @@ def segment_closest_params(p0x, p0y, p0z, p1x, p1y, p1z, q0x, q0y, q0z, q1x, q1y
 
 
 @njit(cache=True, inline="always")
+def _dots(p0x, p0y, p0z, p1x, p1y, p1z, q0x, q0y, q0z, q1x, q1y, q1z):
+    """``d1 = P1 - P0, d2 = Q1 - Q0, r = P0 - Q0`` and ``a = d1·d1, b = d1·d2, c = d1·r, e = d2·d2,
+    f = d2·r`` (Ericson's notation, as in :func:`segment_closest_params`)."""
+    d1x = p1x - p0x
+    d1y = p1y - p0y
+    d1z = p1z - p0z
+    d2x = q1x - q0x
+    d2y = q1y - q0y
+    d2z = q1z - q0z
+    rx = p0x - q0x
+    ry = p0y - q0y
+    rz = p0z - q0z
+    a = d1x * d1x + d1y * d1y + d1z * d1z
+    b = d1x * d2x + d1y * d2y + d1z * d2z
+    c = d1x * rx + d1y * ry + d1z * rz
+    e = d2x * d2x + d2y * d2y + d2z * d2z
+    f = d2x * rx + d2y * ry + d2z * rz
+    return d1x, d1y, d1z, d2x, d2y, d2z, rx, ry, rz, a, b, c, e, f
+
+
+@njit(cache=True, inline="always")
 def _proj_grad(vx, vy, vz, dx, dy, dz, a, sq):
     """Gradient of ``sq = v · d / a`` (v = Q - P0, d = P1 - P0, a = d · d) with respect to P1 and Q
     (P0's is minus their sum): ``(g_p1 (3), g_q (3))``."""
@@ -114,24 +135,12 @@ def segment_contact_point(p0x, p0y, p0z, p1x, p1y, p1z, q0x, q0y, q0z, q1x, q1y,
         segments are within 10° of parallel: the exact closest points need no such term).
     """
     z = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    d1x = p1x - p0x
-    d1y = p1y - p0y
-    d1z = p1z - p0z
-    d2x = q1x - q0x
-    d2y = q1y - q0y
-    d2z = q1z - q0z
-    a = d1x * d1x + d1y * d1y + d1z * d1z
-    e = d2x * d2x + d2y * d2y + d2z * d2z
-    b = d1x * d2x + d1y * d2y + d1z * d2z
+    d1x, d1y, d1z, d2x, d2y, d2z, rx, ry, rz, a, b, c, e, f = _dots(p0x, p0y, p0z, p1x, p1y, p1z,
+                                                                    q0x, q0y, q0z, q1x, q1y, q1z)
     denom = a * e - b * b
     if a <= 1e-300 or e <= 1e-300 or denom >= CONTACT_EXACT_SIN2 * a * e:
         s, t = segment_closest_params(p0x, p0y, p0z, p1x, p1y, p1z, q0x, q0y, q0z, q1x, q1y, q1z)
         return s, t, z
-    rx = p0x - q0x
-    ry = p0y - q0y
-    rz = p0z - q0z
-    c = d1x * rx + d1y * ry + d1z * rz
-    f = d2x * rx + d2y * ry + d2z * rz
     sq0 = -c / a  # Q0 and Q1 projected on the line of P0P1
     sq1 = (b - c) / a
     mn = min(sq0, sq1)
@@ -218,20 +227,8 @@ def _exact_param_grad(p0x, p0y, p0z, p1x, p1y, p1z, q0x, q0y, q0z, q1x, q1y, q1z
     """``ds/dx`` (12 floats: P0, P1, Q0, Q1) of the exact closest point ``s`` of
     :func:`segment_closest_params` for non-parallel segments, branch by branch: interior, clamped
     (0), or the projection of a clamped end of Q0Q1."""
-    d1x = p1x - p0x
-    d1y = p1y - p0y
-    d1z = p1z - p0z
-    d2x = q1x - q0x
-    d2y = q1y - q0y
-    d2z = q1z - q0z
-    rx = p0x - q0x
-    ry = p0y - q0y
-    rz = p0z - q0z
-    a = d1x * d1x + d1y * d1y + d1z * d1z
-    e = d2x * d2x + d2y * d2y + d2z * d2z
-    b = d1x * d2x + d1y * d2y + d1z * d2z
-    c = d1x * rx + d1y * ry + d1z * rz
-    f = d2x * rx + d2y * ry + d2z * rz
+    d1x, d1y, d1z, d2x, d2y, d2z, rx, ry, rz, a, b, c, e, f = _dots(p0x, p0y, p0z, p1x, p1y, p1z,
+                                                                    q0x, q0y, q0z, q1x, q1y, q1z)
     denom = a * e - b * b
     s0 = (b * f - c * e) / denom
     t = (b * clamp01(s0) + f) / e
