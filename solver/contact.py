@@ -534,7 +534,7 @@ class BeamContact:
             x0, np.zeros_like(x0), self._el, self._r, self._m, self._pairs, self._g_start, self._g_ent, self._grp_a,
             self._grp_b, self._g_mark, self._sw_a, self._sw_b, self._groups, self._drop, self._nbr, self._ut, self._slip, self._off,
             1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, self._p_fn, self._p_ft, self._p_n, self._p_s, self._p_t, self._p_gap,
-            self._p_fd, self._g_ref, self._disp_el, 1.0, self._work, self._slots, self._smooth, self._p_fel)[0]
+            self._p_fd, self._g_ref, self._disp_el, 1.0, self._work, self._slots, self._smooth)[0]
 
     def _unbias_offsets(self, x0: np.ndarray) -> None:
         """Offsets for stress-free initial contact under the soft group minimum.
@@ -590,8 +590,8 @@ class BeamContact:
             self.stiffness_N_m, self.tangential_stiffness_N_m, self.damping_ratio,
             self.friction_static, self.friction, float(dt),
             self._p_fn, self._p_ft, self._p_n, self._p_s, self._p_t, self._p_gap, self._p_fd,
-            self._g_ref, self._disp_el, self._sigma, self._work, self._slots, self._smooth,
-            self._p_fel)  # pairs provably apart since the build: skipped
+            self._g_ref, self._disp_el, self._sigma, self._work, self._slots,
+            self._smooth)  # pairs provably apart since the build: skipped
         e_d += e_d1  # this step's first half and the previous step's second half
         e_f += e_f1
         self._w_prev = w
@@ -601,11 +601,11 @@ class BeamContact:
         self._e_off += e_o
         if f.dtype == np.float64 and f.flags.c_contiguous:
             self.n_active = _k._scatter_forces(self._el, self._pairs, self._p_fn, self._p_ft, self._p_n,
-                                               self._p_s, self._p_t, f, x, self._p_fel, self._groups)
+                                               self._p_s, self._p_t, f, x, self._p_fd, self._groups)
         else:
             tmp = np.zeros(f.shape)
             self.n_active = _k._scatter_forces(self._el, self._pairs, self._p_fn, self._p_ft, self._p_n,
-                                               self._p_s, self._p_t, tmp, x, self._p_fel, self._groups)
+                                               self._p_s, self._p_t, tmp, x, self._p_fd, self._groups)
             f += tmp
         t2 = time.perf_counter()
         self.search_time_s += t1 - t0
@@ -771,7 +771,6 @@ class BeamContact:
         self._p_t = self._pooled("p_t", (p,), np.float64, 0.0)
         self._p_gap = self._pooled("p_gap", (p,), np.float64, np.nan)
         self._p_fd = self._pooled("p_fd", (p,), np.float64, 0.0)
-        self._p_fel = self._pooled("p_fel", (p,), np.float64, 0.0)  # elastic part of p_fn (the scatter's term)
         self._g_ref = np.zeros(p)  # gaps at the last build [m] (filled by _rebuild / set_state)
         self._work = self._pooled("work", (2, p), np.float64, None)  # scratch of the pair kernel
         self._slots = self._pooled("slots", (2 * p, 2), np.float64, None)  # (per pair end, for the groups)

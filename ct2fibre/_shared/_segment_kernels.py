@@ -37,27 +37,15 @@ def segment_closest_params(p0x, p0y, p0z, p1x, p1y, p1z, q0x, q0y, q0z, q1x, q1y
     Detection*, 2005, 5.1.9); parallel overlapping segments take the middle of their overlap, so
     the closest point does not jump between the ends. Constant cost (~40 flops).
     """
-    d1x = p1x - p0x
-    d1y = p1y - p0y
-    d1z = p1z - p0z
-    d2x = q1x - q0x
-    d2y = q1y - q0y
-    d2z = q1z - q0z
-    rx = p0x - q0x
-    ry = p0y - q0y
-    rz = p0z - q0z
-    a = d1x * d1x + d1y * d1y + d1z * d1z
-    e = d2x * d2x + d2y * d2y + d2z * d2z
-    f = d2x * rx + d2y * ry + d2z * rz
+    d1x, d1y, d1z, d2x, d2y, d2z, rx, ry, rz, a, b, c, e, f = _dots(p0x, p0y, p0z, p1x, p1y, p1z,
+                                                                    q0x, q0y, q0z, q1x, q1y, q1z)
     tiny = 1e-300
     if a <= tiny and e <= tiny:
         return 0.0, 0.0
     if a <= tiny:
         return 0.0, clamp01(f / e)
-    c = d1x * rx + d1y * ry + d1z * rz
     if e <= tiny:
         return clamp01(-c / a), 0.0
-    b = d1x * d2x + d1y * d2y + d1z * d2z
     denom = a * e - b * b
     if denom > PARALLEL_SIN2 * a * e:
         s = clamp01((b * f - c * e) / denom)
@@ -169,7 +157,7 @@ def segment_contact_point(p0x, p0y, p0z, p1x, p1y, p1z, q0x, q0y, q0z, q1x, q1y,
         return s, t, z
     # d s_mid / dx: the projections' gradients, weighted by how they make the overlap's ends
     # (scalars: no array per pair in the kernels' loops)
-    g0 = g1 = g2 = g3 = g4 = g5 = g6 = g7 = g8 = g9 = g10 = g11 = 0.0
+    g3 = g4 = g5 = g6 = g7 = g8 = g9 = g10 = g11 = 0.0  # (P1, Q0, Q1; P0's from translation)
     if w_q0 != 0.0:
         h0, h1, h2, h3, h4, h5 = _proj_grad(q0x - p0x, q0y - p0y, q0z - p0z, d1x, d1y, d1z, a, sq0)
         g3 += w_q0 * h0
@@ -188,7 +176,7 @@ def segment_contact_point(p0x, p0y, p0z, p1x, p1y, p1z, q0x, q0y, q0z, q1x, q1y,
         g11 += w_q1 * h5
     if blend:
         # s = w s_mid + (1 - w) s_x: w times the above, (1 - w) d s_x, (s_mid - s_x) dw
-        x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11 = _exact_param_grad(
+        x3, x4, x5, x6, x7, x8, x9, x10, x11 = _exact_param_grad(
             p0x, p0y, p0z, p1x, p1y, p1z, q0x, q0y, q0z, q1x, q1y, q1z)
         v = 1.0 - w
         g3 = w * g3 + v * x3
@@ -224,9 +212,9 @@ def segment_contact_point(p0x, p0y, p0z, p1x, p1y, p1z, q0x, q0y, q0z, q1x, q1y,
 
 @njit(cache=True)
 def _exact_param_grad(p0x, p0y, p0z, p1x, p1y, p1z, q0x, q0y, q0z, q1x, q1y, q1z):
-    """``ds/dx`` (12 floats: P0, P1, Q0, Q1) of the exact closest point ``s`` of
-    :func:`segment_closest_params` for non-parallel segments, branch by branch: interior, clamped
-    (0), or the projection of a clamped end of Q0Q1."""
+    """``ds/dx`` with respect to P1, Q0 and Q1 (9 floats; P0's is minus their sum) of the exact
+    closest point ``s`` of :func:`segment_closest_params` for non-parallel segments, branch by
+    branch: interior, clamped (0), or the projection of a clamped end of Q0Q1."""
     d1x, d1y, d1z, d2x, d2y, d2z, rx, ry, rz, a, b, c, e, f = _dots(p0x, p0y, p0z, p1x, p1y, p1z,
                                                                     q0x, q0y, q0z, q1x, q1y, q1z)
     denom = a * e - b * b
@@ -235,14 +223,14 @@ def _exact_param_grad(p0x, p0y, p0z, p1x, p1y, p1z, q0x, q0y, q0z, q1x, q1y, q1z
     if t < 0.0 or t > 1.0:  # s = the projection of Q0 (t < 0) or Q1 on P0P1, clamped
         sq = -c / a if t < 0.0 else (b - c) / a
         if sq <= 0.0 or sq >= 1.0:
-            return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+            return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         if t < 0.0:
             h0, h1, h2, h3, h4, h5 = _proj_grad(q0x - p0x, q0y - p0y, q0z - p0z, d1x, d1y, d1z, a, sq)
-            return -(h0 + h3), -(h1 + h4), -(h2 + h5), h0, h1, h2, h3, h4, h5, 0.0, 0.0, 0.0
+            return h0, h1, h2, h3, h4, h5, 0.0, 0.0, 0.0
         h0, h1, h2, h3, h4, h5 = _proj_grad(q1x - p0x, q1y - p0y, q1z - p0z, d1x, d1y, d1z, a, sq)
-        return -(h0 + h3), -(h1 + h4), -(h2 + h5), h0, h1, h2, 0.0, 0.0, 0.0, h3, h4, h5
+        return h0, h1, h2, 0.0, 0.0, 0.0, h3, h4, h5
     if s0 <= 0.0 or s0 >= 1.0:
-        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     # s0 = N / D with N = b f - c e, D = a e - b^2, as functions of d1, d2 and r
     sd1x = (f * d2x - e * rx - s0 * 2.0 * (e * d1x - b * d2x)) / denom
     sd1y = (f * d2y - e * ry - s0 * 2.0 * (e * d1y - b * d2y)) / denom
@@ -254,8 +242,7 @@ def _exact_param_grad(p0x, p0y, p0z, p1x, p1y, p1z, q0x, q0y, q0z, q1x, q1y, q1z
     sry = (b * d2y - e * d1y) / denom
     srz = (b * d2z - e * d1z) / denom
     # d1 = P1 - P0, d2 = Q1 - Q0, r = P0 - Q0
-    return (-sd1x + srx, -sd1y + sry, -sd1z + srz, sd1x, sd1y, sd1z,
-            -sd2x - srx, -sd2y - sry, -sd2z - srz, sd2x, sd2y, sd2z)
+    return sd1x, sd1y, sd1z, -sd2x - srx, -sd2y - sry, -sd2z - srz, sd2x, sd2y, sd2z
 
 
 @njit(cache=True)

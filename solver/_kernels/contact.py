@@ -589,7 +589,7 @@ def _pair_forces(
     nbr_node,
     ut, slip, off, off_weight, off_weight_prev,
     kn, kt, zeta, mu_s, mu_k, dt,
-    p_fn, p_ft, p_n, p_s, p_t, p_gap, p_fd, g_ref, disp_el, sigma, work, slots, smooth, p_fel,
+    p_fn, p_ft, p_n, p_s, p_t, p_gap, p_fd, g_ref, disp_el, sigma, work, slots, smooth,
 ):
     """Penalty normal force, contact damping and Coulomb friction for each candidate pair.
 
@@ -908,7 +908,6 @@ def _pair_forces(
                     and ut[k, 2] == 0.0 and p_ft[k, 0] == 0.0 and p_ft[k, 1] == 0.0 and p_ft[k, 2] == 0.0):
                 continue  # nothing to reset (most pairs apart: no stores)
             qf = 0.5 * kt * (ut[k, 0] ** 2 + ut[k, 1] ** 2 + ut[k, 2] ** 2)  # stick spring released
-            p_fel[k] = 0.0
             p_fn[k] = 0.0
             p_fd[k] = 0.0
             p_ft[k, 0] = 0.0
@@ -945,7 +944,6 @@ def _pair_forces(
             if fn < 0.0:  # no adhesion: damping may not pull
                 f_d = -f_el
                 fn = 0.0
-            p_fel[k] = f_el  # (the scatter adds its moving contact point's term)
             p_fn[k] = fn
             p_fd[k] = f_d
             qe = 0.0 if soft else 0.5 * kw * geff[k] * geff[k]  # (soft: e_grp)
@@ -1196,12 +1194,12 @@ def _side_weights(pairs, elem_chain, weight, out):
 
 
 @njit(cache=True)
-def _scatter_forces(elements, pairs, p_fn, p_ft, p_n, p_s, p_t, f, x, p_fel, moving):
+def _scatter_forces(elements, pairs, p_fn, p_ft, p_n, p_s, p_t, f, x, p_fd, moving):
     """Add the pair forces to the nodes (serial, deterministic). Returns the number of active pairs.
 
     With ``moving`` (the group pairing: nearly parallel pairs take their contact point at the
-    middle of their overlap, :func:`segment_contact_point`), the elastic force ``p_fel`` also acts
-    through the contact point's own motion: ``p_fel (n · (a1 - a0)) ds/dx`` on the four nodes, the
+    middle of their overlap, :func:`segment_contact_point`), the elastic force ``p_fn - p_fd`` also
+    acts through the contact point's own motion: ``(p_fn - p_fd) (n · (a1 - a0)) ds/dx`` on the four nodes, the
     term of the gap's gradient that the fixed-point forces leave out (without it the contact is not
     conservative: two kinked chains sliding along each other ended with a 31 % energy error).
     """
@@ -1225,10 +1223,11 @@ def _scatter_forces(elements, pairs, p_fn, p_ft, p_n, p_s, p_t, f, x, p_fel, mov
             f[a1, d] += s * fd
             f[b0, d] -= (1.0 - t) * fd
             f[b1, d] -= t * fd
-        if moving and p_fel[k] != 0.0:
+        f_el = fn - p_fd[k]  # (the normal force less its damping part)
+        if moving and f_el != 0.0:
             _, _, g = _contact_point(x[a0, 0], x[a0, 1], x[a0, 2], x[a1, 0], x[a1, 1], x[a1, 2],
                                      x[b0, 0], x[b0, 1], x[b0, 2], x[b1, 0], x[b1, 1], x[b1, 2], True)
-            cm = p_fel[k] * (p_n[k, 0] * (x[a1, 0] - x[a0, 0]) + p_n[k, 1] * (x[a1, 1] - x[a0, 1])
+            cm = f_el * (p_n[k, 0] * (x[a1, 0] - x[a0, 0]) + p_n[k, 1] * (x[a1, 1] - x[a0, 1])
                              + p_n[k, 2] * (x[a1, 2] - x[a0, 2]))
             if cm != 0.0:
                 for d in range(3):

@@ -398,10 +398,9 @@ def test_gap_bounds_are_lower_bounds_and_skipping_changes_nothing():
                     np.zeros(n_p), np.zeros(n_p), False, a["drop_end"], a["nbr_node"], st["ut"], st["slip"], st["off"],
                     1.0, 1.0, 1e3, 5e2, 0.1, 0.3, 0.3, 1e-8, st["p_fn"], st["p_ft"], st["p_n"], st["p_s"], st["p_t"],
                     st["p_gap"], st["p_fd"])
-            e = (K._pair_forces(*args, g_ref, disp_el, sigma, np.empty((6, n_p)), np.empty((2, 1)), 0.0,
-                                np.zeros(n_p)) if bounds
+            e = (K._pair_forces(*args, g_ref, disp_el, sigma, np.empty((6, n_p)), np.empty((2, 1)), 0.0) if bounds
                  else K._pair_forces(*args, np.full(n_p, -np.inf), np.zeros(len(el)), 1.0, np.empty((6, n_p)),
-                                     np.empty((2, 1)), 0.0, np.zeros(n_p)))
+                                     np.empty((2, 1)), 0.0))
             res.append((e, st))
         (e0, s0), (e1, s1) = res
         assert e0 == e1
