@@ -34,9 +34,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from ct2fibre._shared._segment_kernels import segment_closest_params  # noqa: E402
 from solver._kernels.contact import _LB_TOL, _SM_CUT  # noqa: E402
-from solver.scene import scene_from_dict  # noqa: E402
-from solver.scenes._geometry import scene_geometry  # noqa: E402
-from solver.scenes.yarn_tension import build_tension  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _yarn_scene import ring_spun_case  # noqa: E402
 
 
 @njit(cache=True)
@@ -65,16 +65,8 @@ def _loads_only(x, el, pairs, idx, out):
 
 
 def _case(mm: float, contact: bool):
-    d = {"name": "floor", "geometry": {"element_length_um": 15, "phantom": {
-        "preset": "ring-spun", "seed": 0, "params": {"n_slices": int(round(mm * 1000 / 0.81147))}}},
-        "load": {"kind": "yarn-tension", "end_rotation": "restricted", "strain": 0.3, "rate_mm_per_min": 100,
-                 "mass_scaling": 1e9},
-        "output": {"history": ["force", "energy"], "frames": 0, "records": 100, "renders": False},
-        "solver": {"threads": "serial", "check_every": 50}}
-    if contact:
-        d["contact"] = {"friction": 0.3, "threads": "serial"}
-    scene = scene_from_dict(d)
-    return build_tension(scene, scene_geometry(scene))
+    return ring_spun_case(mm, contact={"friction": 0.3, "threads": "serial"} if contact else None,
+                          solver={"threads": "serial"})
 
 
 def main(argv=None) -> None:

@@ -27,25 +27,18 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from solver.scene import scene_from_dict  # noqa: E402
-from solver.scenes._geometry import scene_geometry  # noqa: E402
-from solver.scenes.yarn_tension import build_tension  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _yarn_scene import ring_spun_case  # noqa: E402
 
 MARKS = (0.1, 0.2, 0.3)
 
 
 def run(mm: float, rate: float, dt_safety: float, guard: bool) -> dict:
     """One run to 30 % strain; returns the errors at ``MARKS`` and the costs."""
-    d = {"name": "bench", "geometry": {"element_length_um": 15, "phantom": {
-        "preset": "ring-spun", "seed": 0, "params": {"n_slices": int(round(mm * 1000 / 0.81147))}}},
-        "load": {"kind": "yarn-tension", "end_rotation": "restricted", "strain": 0.3, "rate_mm_per_min": rate,
-                 "mass_scaling": 1e9},
-        "output": {"history": ["force", "energy"], "frames": 0, "records": 100, "renders": False},
-        "solver": {"check_every": 50, "threads": "serial", "dt_safety": dt_safety, "energy_guard": guard,
-                   "energy_tolerance": 0.05 if guard else 0.5},
-        "contact": {"friction": 0.3}}
-    scene = scene_from_dict(d)
-    case = build_tension(scene, scene_geometry(scene))
+    case = ring_spun_case(mm, rate, contact={"friction": 0.3},
+                          solver={"threads": "serial", "dt_safety": dt_safety, "energy_guard": guard,
+                                  "energy_tolerance": 0.05 if guard else 0.5})
     sim = case.sim
     sim.end_time_s = case.t_end_s
     out = {"errors": [], "force_N": float("nan"), "stopped": ""}
