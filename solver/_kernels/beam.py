@@ -38,10 +38,15 @@ import math
 import numpy as np
 from numba import njit, prange
 
-# Fast-math flags that only change round-off (FMA contraction, reassociation, reciprocal
-# multiplication, signed zeros). NaN/inf semantics are kept ('nnan'/'ninf' are NOT set),
-# so the non-finite checks of the integrator stay valid.
-FASTMATH = {"contract", "arcp", "nsz", "reassoc"}
+# Fast-math flags that only change round-off (reassociation, reciprocal multiplication, signed
+# zeros). NaN/inf semantics are kept ('nnan'/'ninf' are NOT set), so the non-finite checks of the
+# integrator stay valid. No FMA contraction ('contract'): LLVM contracts a loop's SIMD body and its
+# scalar remainder differently, so an element's forces depended on where its block piece ended
+# (threads' parts against serial: 1 ulp apart after 300 steps) and on the memory layout (which
+# tests failed changed with PYTHONHASHSEED). Without it the same state gives the
+# same run bit for bit, threaded or not; it costs about 15 % of the contact-free beam step
+# (benchmarks/bench_solver.py, 2026-12-21: 91-97 -> 105-110 ns per element-step serial).
+FASTMATH = {"arcp", "nsz", "reassoc"}
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
