@@ -514,6 +514,7 @@ class BeamContact:
         under = self._p_gap < 0  # every overclosed pair: stress-free for "keep" and "ramp"
         gap = self._p_gap.copy()
         self._p_fn[:] = 0.0
+        self._refresh_live()
         self.initial_overclosures = {"count": int(over.sum()),
                                      "max_depth_m": float(-gap[over].min()) if over.any() else 0.0}
         if over.any():
@@ -534,7 +535,7 @@ class BeamContact:
             x0, np.zeros_like(x0), self._el, self._r, self._m, self._pairs, self._g_start, self._g_ent, self._grp_a,
             self._grp_b, self._g_mark, self._sw_a, self._sw_b, self._groups, self._drop, self._nbr, self._ut, self._slip, self._off,
             1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, self._p_fn, self._p_ft, self._p_n, self._p_s, self._p_t, self._p_gap,
-            self._p_fd, self._g_ref, self._disp_el, 1.0, self._work, self._slots, self._smooth)[0]
+            self._p_fd, self._g_ref, self._disp_el, 1.0, self._work, self._slots, self._smooth, self._p_live)[0]
 
     def _unbias_offsets(self, x0: np.ndarray) -> None:
         """Offsets for stress-free initial contact under the soft group minimum.
@@ -555,6 +556,7 @@ class BeamContact:
         self._p_fn[:] = 0.0
         self._p_fd[:] = 0.0
         self._p_ft[:] = 0.0
+        self._refresh_live()
 
     def add_forces(self, t: float, dt: float, x: np.ndarray, v: np.ndarray, f: np.ndarray,
                    m: np.ndarray) -> None:
@@ -591,7 +593,7 @@ class BeamContact:
             self.friction_static, self.friction, float(dt),
             self._p_fn, self._p_ft, self._p_n, self._p_s, self._p_t, self._p_gap, self._p_fd,
             self._g_ref, self._disp_el, self._sigma, self._work, self._slots,
-            self._smooth)  # pairs provably apart since the build: skipped
+            self._smooth, self._p_live)  # pairs provably apart since the build: skipped
         e_d += e_d1  # this step's first half and the previous step's second half
         e_f += e_f1
         self._w_prev = w
@@ -601,11 +603,11 @@ class BeamContact:
         self._e_off += e_o
         if f.dtype == np.float64 and f.flags.c_contiguous:
             self.n_active = _k._scatter_forces(self._el, self._pairs, self._p_fn, self._p_ft, self._p_n,
-                                               self._p_s, self._p_t, f, x, self._p_fd, self._groups)
+                                               self._p_s, self._p_t, f, x, self._p_fd, self._groups, self._p_live)
         else:
             tmp = np.zeros(f.shape)
             self.n_active = _k._scatter_forces(self._el, self._pairs, self._p_fn, self._p_ft, self._p_n,
-                                               self._p_s, self._p_t, tmp, x, self._p_fd, self._groups)
+                                               self._p_s, self._p_t, tmp, x, self._p_fd, self._groups, self._p_live)
             f += tmp
         t2 = time.perf_counter()
         self.search_time_s += t1 - t0
@@ -723,6 +725,7 @@ class BeamContact:
                 getattr(self, "_" + key)[:] = d[key]
         elif "fd_nodes" in d:  # checkpoints from before the per-pair booking keep nodal forces
             self._legacy_nodes = (np.array(d["fd_nodes"], np.float64), np.array(d["ft_nodes"], np.float64))
+        self._refresh_live()
 
     # ------------------------------------------------------------------ internals
     @property
@@ -771,10 +774,15 @@ class BeamContact:
         self._p_t = self._pooled("p_t", (p,), np.float64, 0.0)
         self._p_gap = self._pooled("p_gap", (p,), np.float64, np.nan)
         self._p_fd = self._pooled("p_fd", (p,), np.float64, 0.0)
+        self._p_live = self._pooled("p_live", (p,), np.uint8, 0)  # (set by _refresh_live once ut, slip are)
         self._g_ref = np.zeros(p)  # gaps at the last build [m] (filled by _rebuild / set_state)
         self._work = self._pooled("work", (2, p), np.float64, None)  # scratch of the pair kernel
         self._slots = self._pooled("slots", (2 * p, 2), np.float64, None)  # (per pair end, for the groups)
         self.n_active = 0
+
+    def _refresh_live(self) -> None:
+        """The pair kernel's flags of pairs holding forces or history, after they were set here."""
+        _k._live_flags(self._ut, self._slip, self._p_fn, self._p_fd, self._p_ft, self._p_live)
 
     def _pooled(self, name: str, shape: tuple, dtype, fill) -> np.ndarray:
         """A C-contiguous view of ``shape`` into the pooled array ``name`` (grown by 25 % when too
@@ -844,6 +852,7 @@ class BeamContact:
         self._pairs = new
         self._alloc(new.shape[0], history_fill=False)  # (the transfer writes every pair's history)
         _k._transfer_history(old, new, max(self._el.shape[0], 1), ut, slip, off, self._ut, self._slip, self._off)
+        self._refresh_live()
         self._x_ref[:] = x
         self._set_reference()
         self._g_ref = g_ref  # gaps at the build: skip bounds

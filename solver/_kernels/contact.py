@@ -532,6 +532,8 @@ def _transfer_history(old_pairs, new_pairs, n_el, old_ut, old_slip, old_off, new
 
 
 _SM_CUT = 6.0  # soft group minimum: pairs with shares below exp(-6) of the deepest pair's drop out (12: the same energy balance, 1.2x the pair cost)
+_LIVE = 1  # p_live bit: the pair holds forces or friction history (p_fn, p_fd, p_ft, ut, slip not all 0)
+_BELOW_CUT = 2  # p_live bit: this step's geff is below the cut (the pair can act; set by pass 1)
 _LB_TOL = 1e-9  # a gap lower bound must exceed this fraction of r_i + r_j to skip a pair (round-off)
 
 
@@ -563,6 +565,16 @@ def _prev_power(k, elements, pairs, v, p_fd, p_ft, p_n, p_s, p_t):
 
 
 @njit(cache=True)
+def _live_flags(ut, slip, p_fn, p_fd, p_ft, out):
+    """``out[k] = _LIVE`` where pair k holds forces or friction history, else 0 (``p_live`` of
+    :func:`_pair_forces`, after the pair arrays were set outside it)."""
+    for k in range(out.shape[0]):
+        held = (p_fn[k] != 0.0 or p_fd[k] != 0.0 or slip[k] or ut[k, 0] != 0.0 or ut[k, 1] != 0.0
+                or ut[k, 2] != 0.0 or p_ft[k, 0] != 0.0 or p_ft[k, 1] != 0.0 or p_ft[k, 2] != 0.0)
+        out[k] = _LIVE if held else 0
+
+
+@njit(cache=True)
 def _pending_work(elements, pairs, v, p_fd, p_ft, p_n, p_s, p_t, dt):
     """Second half of the last step's damping and friction work at velocities v (see ``_pair_forces``).
 
@@ -589,7 +601,7 @@ def _pair_forces(
     nbr_node,
     ut, slip, off, off_weight, off_weight_prev,
     kn, kt, zeta, mu_s, mu_k, dt,
-    p_fn, p_ft, p_n, p_s, p_t, p_gap, p_fd, g_ref, disp_el, sigma, work, slots, smooth,
+    p_fn, p_ft, p_n, p_s, p_t, p_gap, p_fd, g_ref, disp_el, sigma, work, slots, smooth, p_live,
 ):
     """Penalty normal force, contact damping and Coulomb friction for each candidate pair.
 
@@ -663,6 +675,10 @@ def _pair_forces(
     work : (2, P) float64 scratch (no allocation per step); slots : (2 P, 2) float64 scratch
         (per pair end: its weight and weight x group minimum from that end's group).
     smooth : soft-minimum width [m] (groups only; 0: the hard minimum).
+    p_live : (P,) uint8 flags, updated in place: bit ``_LIVE`` where the pair holds forces or
+        friction history (must be set on entry wherever ``p_fn``, ``p_fd``, ``p_ft``, ``ut`` or
+        ``slip`` are not 0: :func:`_live_flags`), bit ``_BELOW_CUT`` (this step's gap can act).
+        Pairs without ``_LIVE`` are neither read nor reset, the memory traffic of most pairs.
 
     Returns
     -------
@@ -686,14 +702,17 @@ def _pair_forces(
     e_off = 0.0
     soft = use_groups and smooth > 0.0
     cut = _SM_CUT * smooth if soft else 0.0  # (soft: pairs this far above a group minimum carry no share)
+    store_lb = not use_groups or off_weight != off_weight_prev
     # --- pass 1: the previous step's second half of work; closest points, gaps, normals
     for k in prange(n_p):  # serial here, threads in _pair_forces_par
         # (no helper calls taking arrays per pair: numba's reference counting of each array
         # argument costs more than the arithmetic)
-        w[k] = 0.0
+        live = p_live[k] & _LIVE  # (the flag byte spares most pairs the loads of their zero state)
+        if not use_groups:
+            w[k] = 0.0
         dd = 0.0
         df = 0.0
-        if p_fd[k] != 0.0 or p_ft[k, 0] != 0.0 or p_ft[k, 1] != 0.0 or p_ft[k, 2] != 0.0:
+        if live and (p_fd[k] != 0.0 or p_ft[k, 0] != 0.0 or p_ft[k, 1] != 0.0 or p_ft[k, 2] != 0.0):
             pd, pf = _prev_power(k, elements, pairs, v, p_fd, p_ft, p_n, p_s, p_t)
             dd = -0.5 * dt * pd
             df = -0.5 * dt * pf
@@ -708,10 +727,13 @@ def _pair_forces(
         rr = radius[i] + radius[j]
         lb = sigma * (g_ref[k] + rr) - rr - disp_el[i] - disp_el[j]
         if lb > _LB_TOL * (radius[i] + radius[j]) + cut and not (
-                off[k] != 0.0 and off_weight != off_weight_prev and not p_gap[k] >= 0.0):
+                off_weight != off_weight_prev and off[k] != 0.0 and not p_gap[k] >= 0.0):
             p_gap[k] = lb
-            geff[k] = lb
-            p_fn[k] = 0.0
+            if store_lb:  # (geff of a pair not below the cut: read by the node rules and while ramping)
+                geff[k] = lb
+            if live:
+                p_fn[k] = 0.0
+            p_live[k] = live  # (not below the cut)
             continue
         a0 = elements[i, 0]
         a1 = elements[i, 1]
@@ -742,20 +764,27 @@ def _pair_forces(
         if not np.isfinite(g_prev):
             g_prev = gap
         p_gap[k] = gap
-        geff[k] = gap - off[k] * off_weight
-        if use_groups and geff[k] < cut:  # its groups can act (threads may store the same 1 twice)
-            g_mark[grp_a[k]] = 1
-            g_mark[grp_b[k]] = 1
+        ge = gap - off[k] * off_weight
+        geff[k] = ge
+        fr = 0.0  # ramp work
+        if ge < cut:
+            live |= _BELOW_CUT
+            if use_groups:  # its groups can act (threads may store the same 1 twice)
+                g_mark[grp_a[k]] = 1
+                g_mark[grp_b[k]] = 1
         if off[k] != 0.0 and off_weight != off_weight_prev:
             # energy the ramp-out of an initial overclosure puts in over the last step: the
             # weight change at the old and new positions, averaged (second order, consistent
             # with the integrator's trapezoidal work of the contact forces); weighted below
-            p_fn[k] = 0.25 * kn * (_neg2(gap - off[k] * off_weight) - _neg2(gap - off[k] * off_weight_prev)
-                                   + _neg2(g_prev - off[k] * off_weight)
-                                   - _neg2(g_prev - off[k] * off_weight_prev))
-        else:
-            p_fn[k] = 0.0
-        if geff[k] >= cut and p_fn[k] == 0.0:
+            fr = 0.25 * kn * (_neg2(gap - off[k] * off_weight) - _neg2(gap - off[k] * off_weight_prev)
+                              + _neg2(g_prev - off[k] * off_weight)
+                              - _neg2(g_prev - off[k] * off_weight_prev))
+            if fr != 0.0:
+                live |= _LIVE
+        if live & _LIVE:  # (a pair without the flag has p_fn = 0 already)
+            p_fn[k] = fr
+        p_live[k] = live
+        if ge >= cut and fr == 0.0:
             continue  # apart, no ramp work: no force whatever its weight (pass 3 resets it), so
             # neither the normal nor the node rules are needed (p_n stays stale)
         if d > 1e-12 * (radius[i] + radius[j]):
@@ -846,10 +875,12 @@ def _pair_forces(
         gm = np.inf
         q_min = -1
         for q in range(lo, hi):
-            ge = geff[g_ent[q] >> 1]
-            if (ge < cut or ramping) and ge < gm:  # (ties: the first, the lowest pair index)
-                gm = ge
-                q_min = q
+            kq = g_ent[q] >> 1
+            if ramping or p_live[kq] & _BELOW_CUT:  # (else its geff may be stale: not stored when skipped)
+                ge = geff[kq]
+                if ge < gm:  # (ties: the first, the lowest pair index)
+                    gm = ge
+                    q_min = q
         if q_min < 0:
             continue  # no pair of this group can act
         eg = 0.0
@@ -858,10 +889,9 @@ def _pair_forces(
             acc = 0.0
             for q in range(lo, hi):
                 e = g_ent[q]
-                ge = geff[e >> 1]
                 ex = 0.0
-                if ge < cut or ramping:
-                    dd = (ge - gm) * inv
+                if ramping or p_live[e >> 1] & _BELOW_CUT:
+                    dd = (geff[e >> 1] - gm) * inv
                     if dd < _SM_CUT:
                         ex = np.exp(-dd)
                 slots[e, 0] = ex
@@ -891,22 +921,23 @@ def _pair_forces(
         qe = 0.0
         qd = 0.0
         qf = 0.0
-        ck = geff[k]
+        live = p_live[k]
+        ck = 0.0
         if use_groups:
-            if geff[k] < cut or ramping:  # (both groups' slots written in pass 2)
+            if ramping or live & _BELOW_CUT:  # (both groups' slots written in pass 2)
                 wk = slots[2 * k, 0] + slots[2 * k + 1, 0]
-                if soft:
-                    ck = slots[2 * k, 1] + slots[2 * k + 1, 1]
+                ck = slots[2 * k, 1] + slots[2 * k + 1, 1] if soft else geff[k]
                 e_off += wk * p_fn[k]  # ramp-out work, by the pair's shares (or group weights)
             else:
                 wk = 0.0
-            w[k] = wk
         else:
-            e_off += w[k] * p_fn[k]  # (node rules: weight 1 or 0)
-        if w[k] == 0.0 or ck >= 0.0:  # (hard: ck = geff)
-            if (p_fn[k] == 0.0 and p_fd[k] == 0.0 and not slip[k] and ut[k, 0] == 0.0 and ut[k, 1] == 0.0
-                    and ut[k, 2] == 0.0 and p_ft[k, 0] == 0.0 and p_ft[k, 1] == 0.0 and p_ft[k, 2] == 0.0):
-                continue  # nothing to reset (most pairs apart: no stores)
+            wk = w[k]
+            ck = geff[k]
+            e_off += wk * p_fn[k]  # (node rules: weight 1 or 0)
+        if wk == 0.0 or ck >= 0.0:  # (hard: ck = geff)
+            if not live & _LIVE:
+                continue  # nothing to reset (most pairs apart: no loads, no stores)
+            p_live[k] = live & ~_LIVE
             qf = 0.5 * kt * (ut[k, 0] ** 2 + ut[k, 1] ** 2 + ut[k, 2] ** 2)  # stick spring released
             p_fn[k] = 0.0
             p_fd[k] = 0.0
@@ -929,7 +960,8 @@ def _pair_forces(
             nx = p_n[k, 0]
             ny = p_n[k, 1]
             nz = p_n[k, 2]
-            kw = w[k] * kn
+            p_live[k] = live | _LIVE
+            kw = wk * kn
             # relative velocity of the closest point of i with respect to that of j
             vx = (v[a0, 0] + s * (v[a1, 0] - v[a0, 0])) - (v[b0, 0] + t * (v[b1, 0] - v[b0, 0]))
             vy = (v[a0, 1] + s * (v[a1, 1] - v[a0, 1])) - (v[b0, 1] + t * (v[b1, 1] - v[b0, 1]))
@@ -1194,7 +1226,7 @@ def _side_weights(pairs, elem_chain, weight, out):
 
 
 @njit(cache=True)
-def _scatter_forces(elements, pairs, p_fn, p_ft, p_n, p_s, p_t, f, x, p_fd, moving):
+def _scatter_forces(elements, pairs, p_fn, p_ft, p_n, p_s, p_t, f, x, p_fd, moving, p_live):
     """Add the pair forces to the nodes (serial, deterministic). Returns the number of active pairs.
 
     With ``moving`` (the group pairing: nearly parallel pairs take their contact point at the
@@ -1205,6 +1237,8 @@ def _scatter_forces(elements, pairs, p_fn, p_ft, p_n, p_s, p_t, f, x, p_fd, movi
     """
     n_act = 0
     for k in range(pairs.shape[0]):
+        if not p_live[k] & _LIVE:  # (the flags of :func:`_pair_forces`: p_fn = 0 there)
+            continue
         fn = p_fn[k]
         if fn <= 0.0:
             continue

@@ -398,9 +398,11 @@ def test_gap_bounds_are_lower_bounds_and_skipping_changes_nothing():
                     np.zeros(n_p), np.zeros(n_p), False, a["drop_end"], a["nbr_node"], st["ut"], st["slip"], st["off"],
                     1.0, 1.0, 1e3, 5e2, 0.1, 0.3, 0.3, 1e-8, st["p_fn"], st["p_ft"], st["p_n"], st["p_s"], st["p_t"],
                     st["p_gap"], st["p_fd"])
-            e = (K._pair_forces(*args, g_ref, disp_el, sigma, np.empty((6, n_p)), np.empty((2, 1)), 0.0) if bounds
+            live = np.zeros(n_p, np.uint8)
+            K._live_flags(st["ut"], st["slip"], st["p_fn"], st["p_fd"], st["p_ft"], live)
+            e = (K._pair_forces(*args, g_ref, disp_el, sigma, np.empty((6, n_p)), np.empty((2, 1)), 0.0, live) if bounds
                  else K._pair_forces(*args, np.full(n_p, -np.inf), np.zeros(len(el)), 1.0, np.empty((6, n_p)),
-                                     np.empty((2, 1)), 0.0))
+                                     np.empty((2, 1)), 0.0, live))
             res.append((e, st))
         (e0, s0), (e1, s1) = res
         assert e0 == e1
