@@ -1233,31 +1233,34 @@ def _scatter_forces(elements, pairs, p_fn, p_ft, p_n, p_s, p_t, f, x, p_fd, movi
     middle of their overlap, :func:`segment_contact_point`), the elastic force ``p_fn - p_fd`` also
     acts through the contact point's own motion: ``(p_fn - p_fd) (n · (a1 - a0)) ds/dx`` on the four nodes, the
     term of the gap's gradient that the fixed-point forces leave out (without it the contact is not
-    conservative: two kinked chains sliding along each other ended with a 31 % energy error).
+    conservative: two kinked chains sliding along each other ended with a 31 % energy error). A pair
+    whose damping cancels its normal force (``p_fn = 0``, ``p_fd = -f_el``) keeps that term: the
+    damping acts along the normal only.
     """
     n_act = 0
     for k in range(pairs.shape[0]):
         if not p_live[k] & _LIVE:  # (the flags of :func:`_pair_forces`: p_fn = 0 there)
             continue
         fn = p_fn[k]
-        if fn <= 0.0:
-            continue
-        n_act += 1
+        f_el = fn - p_fd[k]  # (the normal force less its damping part)
+        if fn <= 0.0 and not (moving and f_el > 0.0):
+            continue  # (clipped, fn = 0: the damping cancels the normal force, not the moving-point term)
         i = pairs[k, 0]
         j = pairs[k, 1]
-        s = p_s[k]
-        t = p_t[k]
         a0 = elements[i, 0]
         a1 = elements[i, 1]
         b0 = elements[j, 0]
         b1 = elements[j, 1]
-        for d in range(3):
-            fd = fn * p_n[k, d] + p_ft[k, d]
-            f[a0, d] += (1.0 - s) * fd
-            f[a1, d] += s * fd
-            f[b0, d] -= (1.0 - t) * fd
-            f[b1, d] -= t * fd
-        f_el = fn - p_fd[k]  # (the normal force less its damping part)
+        if fn > 0.0:
+            n_act += 1
+            s = p_s[k]
+            t = p_t[k]
+            for d in range(3):
+                fd = fn * p_n[k, d] + p_ft[k, d]
+                f[a0, d] += (1.0 - s) * fd
+                f[a1, d] += s * fd
+                f[b0, d] -= (1.0 - t) * fd
+                f[b1, d] -= t * fd
         if moving and f_el != 0.0:
             _, _, g = _contact_point(x[a0, 0], x[a0, 1], x[a0, 2], x[a1, 0], x[a1, 1], x[a1, 2],
                                      x[b0, 0], x[b0, 1], x[b0, 2], x[b1, 0], x[b1, 1], x[b1, 2], True)

@@ -740,3 +740,35 @@ def test_contact_point_moves_continuously_through_the_blend():
         if prev is not None:
             assert abs(s - prev[0]) < 2e-3 and abs(t - prev[1]) < 2e-3, ang
         prev = (s, t)
+
+
+def test_clipped_pair_keeps_the_moving_point_term():
+    # a nearly parallel pair (contact point at the overlap middle) whose damping cancels its normal
+    # force (p_fn = 0, p_fd = -f_el): the scatter still applies f_el (n . d1) ds/dx, and nothing else
+    from solver._kernels import contact as K
+
+    x = np.array([[0, 0, 0], [15e-6, 0, 0], [4e-6, 9e-6, 1e-7], [19e-6, 9.2e-6, -1e-7]], float)
+    el = np.array([[0, 1], [2, 3]], np.int64)
+    pairs = np.array([[0, 1]], np.int64)
+    s, t, g = K._contact_point(*x.ravel(), True)
+    assert any(v != 0.0 for v in g)  # the moving-point gradient is there (below 5.7°)
+    d = (x[0] + s * (x[1] - x[0])) - (x[2] + t * (x[3] - x[2]))
+    n = (d / np.linalg.norm(d))[None, :]
+    f_el = 2e-3
+    live = np.ones(1, np.uint8)
+
+    def scatter(fn, fd):
+        f = np.zeros((4, 3))
+        K._scatter_forces(el, pairs, np.array([fn]), np.zeros((1, 3)), n, np.array([s]), np.array([t]), f, x,
+                          np.array([fd]), True, live)
+        return f
+
+    full = scatter(f_el, 0.0)  # the elastic force alone, acting
+    direct = np.zeros((4, 3))
+    for node, w in ((0, 1 - s), (1, s), (2, -(1 - t)), (3, -t)):
+        direct[node] = w * f_el * n[0]
+    clipped = scatter(0.0, -f_el)
+    np.testing.assert_allclose(clipped, full - direct, rtol=1e-12, atol=1e-20)
+    assert np.abs(clipped).max() > 0
+    np.testing.assert_allclose(clipped.sum(axis=0), 0.0, atol=1e-18)  # internal: no net force
+    assert not np.any(scatter(0.0, 0.0))  # no force at all: nothing
