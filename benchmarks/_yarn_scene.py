@@ -23,3 +23,20 @@ def ring_spun_case(mm: float, rate_mm_per_min: float = 100.0, *, contact: dict |
         d["contact"] = contact
     scene = scene_from_dict(d)
     return build_tension(scene, scene_geometry(scene))
+
+
+def run_to_marks(case, marks, on_mark) -> str:
+    """Step ``case`` in chunks of 50 steps until the last of ``marks`` (strains, ascending) or the
+    end; call ``on_mark(k)`` when strain ``marks[k]`` is passed. Returns "" or where a stop came."""
+    sim = case.sim
+    sim.end_time_s = case.t_end_s
+    k = 0
+    try:
+        while sim.t < case.t_end_s and k < len(marks):
+            sim.step(50)
+            if case.strain_of_t(sim.t) >= marks[k] - 1e-9:
+                on_mark(k)
+                k += 1
+    except Exception as exc:  # a stop: report where
+        return f"stopped at {100 * case.strain_of_t(sim.t):.1f} %: {str(exc)[:60]}"
+    return ""

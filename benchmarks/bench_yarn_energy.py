@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _yarn_scene import ring_spun_case  # noqa: E402
+from _yarn_scene import ring_spun_case, run_to_marks  # noqa: E402
 
 MARKS = (0.1, 0.2, 0.3)
 
@@ -40,19 +40,11 @@ def run(mm: float, rate: float, dt_safety: float, guard: bool) -> dict:
                           solver={"threads": "serial", "dt_safety": dt_safety, "energy_guard": guard,
                                   "energy_tolerance": 0.05 if guard else 0.5})
     sim = case.sim
-    sim.end_time_s = case.t_end_s
-    out = {"errors": [], "force_N": float("nan"), "stopped": ""}
+    out = {"errors": [], "force_N": float("nan")}
     t0 = time.process_time()
-    k = 0
-    try:
-        while sim.t < case.t_end_s and k < len(MARKS):
-            sim.step(50)
-            if case.strain_of_t(sim.t) >= MARKS[k] - 1e-9:
-                out["errors"].append(sim.energies()["energy_balance_error"])
-                k += 1
+    out["stopped"] = run_to_marks(case, MARKS, lambda k: out["errors"].append(sim.energies()["energy_balance_error"]))
+    if not out["stopped"]:
         out["force_N"] = case.history_row()["force_N"]
-    except Exception as exc:  # a stop: report where
-        out["stopped"] = f"stopped at {100 * case.strain_of_t(sim.t):.1f} %: {str(exc)[:60]}"
     out.update(cpu_min=(time.process_time() - t0) / 60, steps=sim.n_steps, reductions=sim.dt_safety_reductions,
                final_dt_safety=sim.dt_safety)
     return out

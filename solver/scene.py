@@ -340,7 +340,10 @@ class ContactConfig:
     friction : float
         Coulomb friction coefficient μ ≥ 0; 0 means frictionless (no tangential history kept).
     penalty_scale : float
-        Multiplier on the contact provider's default penalty stiffness.
+        Multiplier on the contact provider's default penalty stiffness. Softer means a longer
+        stable step and deeper penetration: 1 mm ring-spun yarn at 20 mm/min to 30 %, 0.6 took
+        22 % fewer steps than 1 for a force 0.3-0.7 % lower (docs/solver.md, "the penalty and the
+        step"; ``benchmarks/bench_yarn_penalty.py``).
     overclosure : {"keep", "report", "ramp"}
         Initial penetrations: ``"keep"`` takes them as the stress-free state (the study resolves
         overclosures strain-free), ``"report"`` pushes them apart from t = 0, ``"ramp"`` pushes
