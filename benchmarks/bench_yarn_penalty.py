@@ -30,6 +30,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _yarn_scene import ring_spun_case, run_to_marks  # noqa: E402
 
+from solver import BeamContact  # noqa: E402
+
 MARKS = (0.1, 0.2, 0.3)
 
 
@@ -38,7 +40,7 @@ def run(mm: float, rate: float, penalty_scale: float) -> dict:
     case = ring_spun_case(mm, rate, contact={"friction": 0.3, "penalty_scale": penalty_scale},
                           solver={"threads": "serial", "energy_tolerance": 0.5})
     sim = case.sim
-    contact = next(p for p in sim.providers if hasattr(p, "stiffness_N_m"))
+    contact = next(p for p in sim.providers if isinstance(p, BeamContact))
     out = {"forces_N": [], "dt_s": sim.dt, "stiffness_N_m": contact.stiffness_N_m}
     t0 = time.process_time()
     out["stopped"] = run_to_marks(case, MARKS, lambda k: out["forces_N"].append(case.history_row()["force_N"]))

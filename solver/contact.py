@@ -514,7 +514,6 @@ class BeamContact:
         under = self._p_gap < 0  # every overclosed pair: stress-free for "keep" and "ramp"
         gap = self._p_gap.copy()
         self._p_fn[:] = 0.0
-        self._refresh_live()
         self.initial_overclosures = {"count": int(over.sum()),
                                      "max_depth_m": float(-gap[over].min()) if over.any() else 0.0}
         if over.any():
@@ -556,7 +555,6 @@ class BeamContact:
         self._p_fn[:] = 0.0
         self._p_fd[:] = 0.0
         self._p_ft[:] = 0.0
-        self._refresh_live()
 
     def add_forces(self, t: float, dt: float, x: np.ndarray, v: np.ndarray, f: np.ndarray,
                    m: np.ndarray) -> None:
@@ -725,7 +723,7 @@ class BeamContact:
                 getattr(self, "_" + key)[:] = d[key]
         elif "fd_nodes" in d:  # checkpoints from before the per-pair booking keep nodal forces
             self._legacy_nodes = (np.array(d["fd_nodes"], np.float64), np.array(d["ft_nodes"], np.float64))
-        self._refresh_live()
+        _k._live_flags(self._ut, self._slip, self._p_fn, self._p_fd, self._p_ft, self._p_live)
 
     # ------------------------------------------------------------------ internals
     @property
@@ -774,15 +772,13 @@ class BeamContact:
         self._p_t = self._pooled("p_t", (p,), np.float64, 0.0)
         self._p_gap = self._pooled("p_gap", (p,), np.float64, np.nan)
         self._p_fd = self._pooled("p_fd", (p,), np.float64, 0.0)
-        self._p_live = self._pooled("p_live", (p,), np.uint8, 0)  # (set by _refresh_live once ut, slip are)
+        # the pair kernel's flags (a superset of the pairs holding forces or history is fine: zeros
+        # left where forces were reset by hand, as in prepare(), only cost their loads)
+        self._p_live = self._pooled("p_live", (p,), np.uint8, 0 if history_fill else None)
         self._g_ref = np.zeros(p)  # gaps at the last build [m] (filled by _rebuild / set_state)
         self._work = self._pooled("work", (2, p), np.float64, None)  # scratch of the pair kernel
         self._slots = self._pooled("slots", (2 * p, 2), np.float64, None)  # (per pair end, for the groups)
         self.n_active = 0
-
-    def _refresh_live(self) -> None:
-        """The pair kernel's flags of pairs holding forces or history, after they were set here."""
-        _k._live_flags(self._ut, self._slip, self._p_fn, self._p_fd, self._p_ft, self._p_live)
 
     def _pooled(self, name: str, shape: tuple, dtype, fill) -> np.ndarray:
         """A C-contiguous view of ``shape`` into the pooled array ``name`` (grown by 25 % when too
@@ -851,8 +847,8 @@ class BeamContact:
         old, ut, slip, off = self._pairs, self._ut, self._slip, self._off
         self._pairs = new
         self._alloc(new.shape[0], history_fill=False)  # (the transfer writes every pair's history)
-        _k._transfer_history(old, new, max(self._el.shape[0], 1), ut, slip, off, self._ut, self._slip, self._off)
-        self._refresh_live()
+        _k._transfer_history(old, new, max(self._el.shape[0], 1), ut, slip, off, self._ut, self._slip, self._off,
+                             self._p_live)
         self._x_ref[:] = x
         self._set_reference()
         self._g_ref = g_ref  # gaps at the build: skip bounds

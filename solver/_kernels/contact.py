@@ -505,11 +505,13 @@ def _brute_force_pairs(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_
 
 
 @njit(cache=True)
-def _transfer_history(old_pairs, new_pairs, n_el, old_ut, old_slip, old_off, new_ut, new_slip, new_off):
+def _transfer_history(old_pairs, new_pairs, n_el, old_ut, old_slip, old_off, new_ut, new_slip, new_off, new_live):
     """Carry friction history (and overclosure offsets) over to a rebuilt pair list.
 
     Both lists are sorted by key ``i * n_el + j``; pairs that left the list lose
     their history (they are farther apart than the skin, hence out of contact).
+    ``new_live`` receives the pair kernel's ``_LIVE`` flag where a carried history is not 0 (the
+    new list's forces start at 0).
     """
     n_old = old_pairs.shape[0]
     q = 0  # merge walk: both lists ascend in key
@@ -523,12 +525,15 @@ def _transfer_history(old_pairs, new_pairs, n_el, old_ut, old_slip, old_off, new
             new_ut[k, 2] = old_ut[q, 2]
             new_slip[k] = old_slip[q]
             new_off[k] = old_off[q]
+            held = old_slip[q] or old_ut[q, 0] != 0.0 or old_ut[q, 1] != 0.0 or old_ut[q, 2] != 0.0
+            new_live[k] = _LIVE if held else 0
         else:
             new_ut[k, 0] = 0.0
             new_ut[k, 1] = 0.0
             new_ut[k, 2] = 0.0
             new_slip[k] = False
             new_off[k] = 0.0
+            new_live[k] = 0
 
 
 _SM_CUT = 6.0  # soft group minimum: pairs with shares below exp(-6) of the deepest pair's drop out (12: the same energy balance, 1.2x the pair cost)
@@ -677,7 +682,8 @@ def _pair_forces(
     smooth : soft-minimum width [m] (groups only; 0: the hard minimum).
     p_live : (P,) uint8 flags, updated in place: bit ``_LIVE`` where the pair holds forces or
         friction history (must be set on entry wherever ``p_fn``, ``p_fd``, ``p_ft``, ``ut`` or
-        ``slip`` are not 0: :func:`_live_flags`), bit ``_BELOW_CUT`` (this step's gap can act).
+        ``slip`` are not 0, may be set elsewhere: :func:`_live_flags`, :func:`_transfer_history`),
+        bit ``_BELOW_CUT`` (this step's gap can act).
         Pairs without ``_LIVE`` are neither read nor reset, the memory traffic of most pairs.
 
     Returns
