@@ -104,6 +104,11 @@ PARALLEL_MIN_ELEMENTS = 2000
 #: element count from which ``parallel=True`` also runs the pair-list rebuild over threads
 #: (below it the threads' start-up outweighs the search; same list either way)
 PARALLEL_REBUILD_MIN_ELEMENTS = 2_000
+#: the scatter of pair forces to nodes cuts lists of at least SCATTER_PARTS_MIN_PAIRS pairs into
+#: SCATTER_PARTS parts (ranges of pairs, one node buffer each, run over threads with ``parallel``): a
+#: fixed number, not the threads', so the forces are the same bit for bit on any number of threads
+SCATTER_PARTS = 2
+SCATTER_PARTS_MIN_PAIRS = 20_000
 
 
 def _input_error(msg: str) -> Exception:
@@ -599,14 +604,16 @@ class BeamContact:
         self._e_damp += e_d
         self._e_fric += e_f
         self._e_off += e_o
-        if f.dtype == np.float64 and f.flags.c_contiguous:
-            self.n_active = _k._scatter_forces(self._el, self._pairs, self._p_fn, self._p_ft, self._p_n,
-                                               self._p_s, self._p_t, f, x, self._p_fd, self._groups, self._p_live)
-        else:
-            tmp = np.zeros(f.shape)
-            self.n_active = _k._scatter_forces(self._el, self._pairs, self._p_fn, self._p_ft, self._p_n,
-                                               self._p_s, self._p_t, tmp, x, self._p_fd, self._groups, self._p_live)
-            f += tmp
+        out = f if f.dtype == np.float64 and f.flags.c_contiguous else np.zeros(f.shape)
+        p = self._pairs.shape[0]
+        n_parts = SCATTER_PARTS if p >= SCATTER_PARTS_MIN_PAIRS else 1  # (not the threads: the same forces)
+        cuts = (np.arange(n_parts + 1, dtype=np.int64) * p) // n_parts
+        bufs = self._pooled("scatter", (n_parts - 1, out.shape[0], 3), np.float64, None)
+        self.n_active = (_k._scatter_forces_par if self._par else _k._scatter_forces)(
+            self._el, self._pairs, self._p_fn, self._p_ft, self._p_n, self._p_s, self._p_t, out, x, self._p_fd,
+            self._groups, self._p_live, cuts, bufs)
+        if out is not f:
+            f += out
         t2 = time.perf_counter()
         self.search_time_s += t1 - t0
         self.force_time_s += t2 - t1

@@ -99,7 +99,7 @@ def _proj_grad(vx, vy, vz, dx, dy, dz, a, sq):
             dx / a, dy / a, dz / a)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # (inlined, the callers' constant grad flag prunes the other branch: see docs/solver.md)
 def segment_contact_point(p0x, p0y, p0z, p1x, p1y, p1z, q0x, q0y, q0z, q1x, q1y, q1z, grad):
     """Contact point parameters ``(s, t)`` of segments P0P1 and Q0Q1, and ``ds/dx`` if ``grad``.
 

@@ -1232,8 +1232,8 @@ def _side_weights(pairs, elem_chain, weight, out):
 
 
 @njit(cache=True)
-def _scatter_forces(elements, pairs, p_fn, p_ft, p_n, p_s, p_t, f, x, p_fd, moving, p_live):
-    """Add the pair forces to the nodes (serial, deterministic). Returns the number of active pairs.
+def _scatter_forces(elements, pairs, p_fn, p_ft, p_n, p_s, p_t, f, x, p_fd, moving, p_live, cuts, bufs):
+    """Add the pair forces to the nodes; returns the number of pairs with a normal force.
 
     With ``moving`` (the group pairing: nearly parallel pairs take their contact point at the
     middle of their overlap, :func:`segment_contact_point`), the elastic force ``p_fn - p_fd`` also
@@ -1242,43 +1242,66 @@ def _scatter_forces(elements, pairs, p_fn, p_ft, p_n, p_s, p_t, f, x, p_fd, movi
     conservative: two kinked chains sliding along each other ended with a 31 % energy error). A pair
     whose damping cancels its normal force (``p_fn = 0``, ``p_fd = -f_el``) keeps that term: the
     damping acts along the normal only.
+
+    The pairs ``cuts[q] <= k < cuts[q + 1]`` of part q > 0 add into ``bufs[q - 1]`` ((parts - 1, N, 3)
+    scratch, zeroed here), those of part 0 into ``f``; then ``f += bufs[0] + bufs[1] + ...`` node by
+    node. The parts run in turn here and over threads in ``_scatter_forces_par``: the same forces
+    bit for bit for the same ``cuts``, whatever the number of threads.
     """
-    n_act = 0
-    for k in range(pairs.shape[0]):
-        if not p_live[k] & _LIVE:  # (the flags of :func:`_pair_forces`: p_fn = 0 there)
-            continue
-        fn = p_fn[k]
-        f_el = fn - p_fd[k]  # (the normal force less its damping part)
-        if fn <= 0.0 and not (moving and f_el > 0.0):
-            continue  # (clipped, fn = 0: the damping cancels the normal force, not the moving-point term)
-        i = pairs[k, 0]
-        j = pairs[k, 1]
-        a0 = elements[i, 0]
-        a1 = elements[i, 1]
-        b0 = elements[j, 0]
-        b1 = elements[j, 1]
-        if fn > 0.0:
-            n_act += 1
-            s = p_s[k]
-            t = p_t[k]
-            for d in range(3):
-                fd = fn * p_n[k, d] + p_ft[k, d]
-                f[a0, d] += (1.0 - s) * fd
-                f[a1, d] += s * fd
-                f[b0, d] -= (1.0 - t) * fd
-                f[b1, d] -= t * fd
-        if moving and f_el != 0.0:
-            _, _, g = _contact_point(x[a0, 0], x[a0, 1], x[a0, 2], x[a1, 0], x[a1, 1], x[a1, 2],
-                                     x[b0, 0], x[b0, 1], x[b0, 2], x[b1, 0], x[b1, 1], x[b1, 2], True)
-            cm = f_el * (p_n[k, 0] * (x[a1, 0] - x[a0, 0]) + p_n[k, 1] * (x[a1, 1] - x[a0, 1])
-                             + p_n[k, 2] * (x[a1, 2] - x[a0, 2]))
-            if cm != 0.0:
+    n_t = cuts.shape[0] - 1
+    cnt = np.zeros(max(n_t, 1), np.int64)
+    for part in prange(n_t):
+        out = f if part == 0 else bufs[part - 1]
+        if part > 0:
+            out[:] = 0.0
+        n_act = 0
+        for k in range(cuts[part], cuts[part + 1]):
+            if not p_live[k] & _LIVE:  # (the flags of :func:`_pair_forces`: p_fn = 0 there)
+                continue
+            fn = p_fn[k]
+            f_el = fn - p_fd[k]  # (the normal force less its damping part)
+            if fn <= 0.0 and not (moving and f_el > 0.0):
+                continue  # (clipped, fn = 0: the damping cancels the normal force, not the moving-point term)
+            i = pairs[k, 0]
+            j = pairs[k, 1]
+            a0 = elements[i, 0]
+            a1 = elements[i, 1]
+            b0 = elements[j, 0]
+            b1 = elements[j, 1]
+            if fn > 0.0:
+                n_act += 1
+                s = p_s[k]
+                t = p_t[k]
                 for d in range(3):
-                    f[a0, d] += cm * g[d]
-                    f[a1, d] += cm * g[3 + d]
-                    f[b0, d] += cm * g[6 + d]
-                    f[b1, d] += cm * g[9 + d]
-    return n_act
+                    fd = fn * p_n[k, d] + p_ft[k, d]
+                    out[a0, d] += (1.0 - s) * fd
+                    out[a1, d] += s * fd
+                    out[b0, d] -= (1.0 - t) * fd
+                    out[b1, d] -= t * fd
+            if moving and f_el != 0.0:
+                _, _, g = _contact_point(x[a0, 0], x[a0, 1], x[a0, 2], x[a1, 0], x[a1, 1], x[a1, 2],
+                                         x[b0, 0], x[b0, 1], x[b0, 2], x[b1, 0], x[b1, 1], x[b1, 2], True)
+                cm = f_el * (p_n[k, 0] * (x[a1, 0] - x[a0, 0]) + p_n[k, 1] * (x[a1, 1] - x[a0, 1])
+                             + p_n[k, 2] * (x[a1, 2] - x[a0, 2]))
+                if cm != 0.0:
+                    for d in range(3):
+                        out[a0, d] += cm * g[d]
+                        out[a1, d] += cm * g[3 + d]
+                        out[b0, d] += cm * g[6 + d]
+                        out[b1, d] += cm * g[9 + d]
+        cnt[part] = n_act
+    if n_t > 1:
+        for n in prange(f.shape[0]):
+            for d in range(3):
+                acc = f[n, d]
+                for q in range(n_t - 1):
+                    acc += bufs[q, n, d]
+                f[n, d] = acc
+    return cnt.sum()
+
+
+#: :func:`_scatter_forces` with its parts over numba threads: the same forces.
+_scatter_forces_par = parallel_twin(_scatter_forces, "_scatter_forces_par")
 
 
 @njit(cache=True)

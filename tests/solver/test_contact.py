@@ -760,7 +760,7 @@ def test_clipped_pair_keeps_the_moving_point_term():
     def scatter(fn, fd):
         f = np.zeros((4, 3))
         K._scatter_forces(el, pairs, np.array([fn]), np.zeros((1, 3)), n, np.array([s]), np.array([t]), f, x,
-                          np.array([fd]), True, live)
+                          np.array([fd]), True, live, np.array([0, 1], np.int64), np.zeros((0, 4, 3)))
         return f
 
     full = scatter(f_el, 0.0)  # the elastic force alone, acting
@@ -772,3 +772,31 @@ def test_clipped_pair_keeps_the_moving_point_term():
     assert np.abs(clipped).max() > 0
     np.testing.assert_allclose(clipped.sum(axis=0), 0.0, atol=1e-18)  # internal: no net force
     assert not np.any(scatter(0.0, 0.0))  # no force at all: nothing
+
+
+def test_scatter_in_parts_adds_the_same_forces_serial_and_threaded():
+    # pair ranges into their own node buffers: bit for bit the same over threads, and the one-part
+    # sum up to round-off
+    rng = np.random.default_rng(5)
+    n_f, m = 6, 10  # six chains of ten elements
+    el = np.array([(f * (m + 1) + q, f * (m + 1) + q + 1) for f in range(n_f) for q in range(m)], np.int64)
+    x = rng.normal(size=(n_f * (m + 1), 3)) * 1e-5
+    e = el.shape[0]
+    pairs = np.array(sorted({(int(i), int(j)) for i, j in rng.integers(0, e, (300, 2)) if i // m != j // m}),
+                     np.int64)
+    p = pairs.shape[0]
+    p_fn = np.where(rng.random(p) < 0.7, rng.random(p), 0.0)
+    p_fd = 0.1 * rng.normal(size=p)
+    p_n, p_ft = rng.normal(size=(p, 3)), 0.1 * rng.normal(size=(p, 3))
+    p_s, p_t = rng.random(p), rng.random(p)
+    out = []
+    for kern, parts in ((K._scatter_forces, 1), (K._scatter_forces, 3), (K._scatter_forces_par, 3)):
+        f = np.full_like(x, 0.5)  # (added to what is there)
+        bufs = np.full((parts - 1, x.shape[0], 3), np.nan)  # (zeroed by the kernel)
+        n_act = kern(el, pairs, p_fn, p_ft, p_n, p_s, p_t, f, x, p_fd, True, np.ones(p, np.uint8),
+                     (np.arange(parts + 1) * p) // parts, bufs)
+        out.append((f, n_act))
+    assert out[0][1] == out[1][1] == out[2][1] == int((p_fn > 0).sum())
+    assert np.array_equal(out[1][0], out[2][0])
+    np.testing.assert_allclose(out[1][0], out[0][0], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(out[0][0].sum(axis=0), 0.5 * x.shape[0], rtol=1e-12)  # internal forces

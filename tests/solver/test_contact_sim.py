@@ -218,8 +218,12 @@ def test_capstan_fibre_shared_weights_hard_minimum_hops_soft_minimum_closes(monk
     assert capstan_case(np.pi, 0.3, partner="fibre", pairing="groups")["energy_balance_error"] < 1e-6
 
 
-def test_parallel_pair_kernel_gives_the_serial_results():
-    # passes 1 and 3 over threads: the same forces (bit-identical), energies are reductions
+def test_parallel_pair_kernel_gives_the_serial_results(monkeypatch):
+    # passes 1 and 3 and the scatter's parts over threads: the same forces (bit-identical), energies
+    # are reductions
+    import solver.contact as sc
+
+    monkeypatch.setattr(sc, "SCATTER_PARTS_MIN_PAIRS", 0)
     runs = []
     for par in (False, True):
         x0, el, fib = twisted_bundle(7, 12, radius_m=R, compaction=0.98)
