@@ -274,11 +274,11 @@ if sys.argv[4] == "P":  # the pair kernel on this state: serial / parallel, whol
     x, v = np.array(sim.x), np.array(sim.v)
     def args():
         return (x, v, c._el, c._r, c._m, c._pairs, c._g_start, c._g_ent, c._grp_a, c._grp_b, c._g_mark.copy(),
-                c._sw_a, c._sw_b, c._groups, c._drop,
+                c._g_sw, c._groups, c._drop,
                 c._nbr, c._ut.copy(), c._slip.copy(), c._off, 1.0, 1.0, c.stiffness_N_m, c.tangential_stiffness_N_m,
                 c.damping_ratio, c.friction_static, c.friction, sim.dt, c._p_fn.copy(), c._p_ft.copy(), c._p_n.copy(),
                 c._p_s.copy(), c._p_t.copy(), c._p_gap.copy(), c._p_fd.copy(), c._g_ref, c._disp_el, c._sigma,
-                c._work.copy(), c._slots.copy(), c._smooth)
+                c._work.copy(), c._slots.copy(), c._smooth, c._p_live.copy())
     for fs, fp in kern.values():
         fs(*args()); fp(*args())
     a = args()

@@ -537,7 +537,7 @@ class BeamContact:
         """Pair forces at rest at ``x0`` with unit stiffness; returns the elastic energy per N/m."""
         return _k._pair_forces(
             x0, np.zeros_like(x0), self._el, self._r, self._m, self._pairs, self._g_start, self._g_ent, self._grp_a,
-            self._grp_b, self._g_mark, self._sw_a, self._sw_b, self._groups, self._drop, self._nbr, self._ut, self._slip, self._off,
+            self._grp_b, self._g_mark, self._g_sw, self._groups, self._drop, self._nbr, self._ut, self._slip, self._off,
             1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, self._p_fn, self._p_ft, self._p_n, self._p_s, self._p_t, self._p_gap,
             self._p_fd, self._g_ref, self._disp_el, 1.0, self._work, self._slots, self._smooth, self._p_live)[0]
 
@@ -590,7 +590,7 @@ class BeamContact:
             w = 1.0
         e_el, e_d1, e_f1, e_o = (_k._pair_forces_par if self._par else _k._pair_forces)(
             x, v, self._el, self._r, self._m, self._pairs, self._g_start, self._g_ent, self._grp_a, self._grp_b,
-            self._g_mark, self._sw_a, self._sw_b, self._groups, self._drop, self._nbr,
+            self._g_mark, self._g_sw, self._groups, self._drop, self._nbr,
             self._ut, self._slip, self._off, w, self._w_prev,
             self.stiffness_N_m, self.tangential_stiffness_N_m, self.damping_ratio,
             self.friction_static, self.friction, float(dt),
@@ -756,14 +756,16 @@ class BeamContact:
                 self._grp_a, self._grp_b, self._n_grp = _k._pair_groups(self._pairs, self._chain, self._n_chain)
             self._g_start, self._g_ent = _k._group_ends(self._grp_a, self._grp_b, self._n_grp)
             self._g_mark = self._pooled("g_mark", (self._n_grp,), np.uint8, 0)
-            self._sw_a = np.empty(p)
-            _k._side_weights(self._pairs, self._chain, self._side_weight, self._sw_a)
-            self._sw_b = 1.0 - self._sw_a
+            sw_a = np.empty(p)  # side weights: each group's (read once per group by the pair kernel)
+            _k._side_weights(self._pairs, self._chain, self._side_weight, sw_a)
+            self._g_sw = np.empty(self._n_grp)
+            self._g_sw[self._grp_a] = sw_a
+            self._g_sw[self._grp_b] = 1.0 - sw_a
         else:  # the node rules never read the groups
             self._grp_a = self._grp_b = np.zeros(p, np.int64)
             self._g_start = self._g_ent = np.zeros(1, np.int64)
             self._g_mark = np.zeros(0, np.uint8)
-            self._sw_a = self._sw_b = np.zeros(p)
+            self._g_sw = np.zeros(0)
             self._n_grp = 0
         # pooled arrays (views, refilled): no fresh pages per rebuild while P fits; the friction
         # history alternates between two pools (the rebuild transfers from the old one)

@@ -17,8 +17,9 @@ Cost
   previous step's forces is booked per pair (no nodal scatter). The loop bodies call no
   helper taking arrays: numba reference-counts each array argument per call, which cost
   more than the arithmetic (a per-pair helper with ~25 array arguments made the kernel
-  ~10x slower; the node rules' helpers take scalars). The scatter to nodes is a serial
-  O(P) loop (no atomics, deterministic).
+  ~10x slower; the node rules' helpers take scalars). The scatter to nodes is an
+  O(P) loop in a fixed number of parts (pair ranges, a node buffer each; over threads: no atomics,
+  deterministic).
 * In touching bundles the candidate pairs are genuine: parallel neighbours overlap ~3
   elements of each of ~6 neighbour fibres (P ~ 8 E, ~40 % penetrating, the rest within a
   fraction of a radius; a smaller skin barely removes pairs), so the closest points alone
@@ -602,7 +603,7 @@ def _pending_work(elements, pairs, v, p_fd, p_ft, p_n, p_s, p_t, dt):
 
 @njit(cache=True)
 def _pair_forces(
-    x, v, elements, radius, node_mass, pairs, g_start, g_ent, grp_a, grp_b, g_mark, sw_a, sw_b, use_groups, drop_end,
+    x, v, elements, radius, node_mass, pairs, g_start, g_ent, grp_a, grp_b, g_mark, g_sw, use_groups, drop_end,
     nbr_node,
     ut, slip, off, off_weight, off_weight_prev,
     kn, kt, zeta, mu_s, mu_k, dt,
@@ -620,7 +621,7 @@ def _pair_forces(
     parallel chains): no contact switches on or off at a finite depth, so the force is
     conservative. Its gradient is the gradient of the minimising pair's gap at fixed
     closest-point parameters (envelope theorem), so each pair acts with the weight
-    ``w = sum of a_G over the groups it minimises``. The side weight ``a_G`` (``sw_a``, ``sw_b``)
+    ``w = sum of a_G over the groups it minimises``. The side weight ``a_G`` (``g_sw``)
     is constant per group: 1/2 from both sides between chains of similar element lengths,
     1 from the finer and 0 from the coarser side otherwise (a coarse element touches many
     elements of a fine chain at once: one minimum over them would hop between near-equal
@@ -650,7 +651,7 @@ def _pair_forces(
     grp_a, grp_b : (P,) int64 — the group of each pair's two ends (:func:`_pair_groups`);
         g_mark : (n_grp,) uint8, all 0 on entry and on return (pass 1 marks the groups of the
         pairs below the cut, pass 2 visits only those and clears the marks).
-    sw_a, sw_b : (P,) float64 — side weights ``a_G`` of those two groups (``sw_a + sw_b = 1``).
+    g_sw : (n_grp,) float64 — side weight ``a_G`` of each group (a pair's two add up to 1).
     use_groups : bool — True: the group-minimum potential above; False: the node rules
         (weight 1 or 0): a contact clamped to a shared node is kept by one element only
         (``drop_end``, ``nbr_node``: see :func:`_closer_past_node`) and of two minima at a concave
@@ -889,6 +890,7 @@ def _pair_forces(
                     q_min = q
         if q_min < 0:
             continue  # no pair of this group can act
+        a_g = g_sw[g]
         eg = 0.0
         if soft:
             inv = 1.0 / smooth
@@ -907,7 +909,7 @@ def _pair_forces(
                 e = g_ent[q]
                 k = e >> 1
                 if mg < 0.0:
-                    sg = slots[e, 0] / acc * (sw_b[k] if e & 1 else sw_a[k])  # a_G dM_G/dg_k
+                    sg = slots[e, 0] / acc * a_g  # a_G dM_G/dg_k
                     eg += 0.5 * sg * kn * mg * mg  # (a group's shares sum to a_G)
                 else:
                     sg = 0.0
@@ -916,7 +918,7 @@ def _pair_forces(
         else:
             for q in range(lo, hi):
                 e = g_ent[q]
-                slots[e, 0] = (sw_b[e >> 1] if e & 1 else sw_a[e >> 1]) if q == q_min else 0.0
+                slots[e, 0] = a_g if q == q_min else 0.0
                 slots[e, 1] = 0.0
         e_grp += eg
     # --- pass 3: forces of the pairs that minimise a group and penetrate

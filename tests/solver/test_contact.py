@@ -395,7 +395,7 @@ def test_gap_bounds_are_lower_bounds_and_skipping_changes_nothing():
                       p_gap=np.full(n_p, np.nan), p_fd=np.zeros(n_p))
             args = (x, v, a["elements"], a["radius"], np.full(n, 1e-9), pairs, np.zeros(1, np.int64),
                     np.zeros(0, np.int64), np.zeros(n_p, np.int64), np.zeros(n_p, np.int64), np.zeros(0, np.uint8),
-                    np.zeros(n_p), np.zeros(n_p), False, a["drop_end"], a["nbr_node"], st["ut"], st["slip"], st["off"],
+                    np.zeros(0), False, a["drop_end"], a["nbr_node"], st["ut"], st["slip"], st["off"],
                     1.0, 1.0, 1e3, 5e2, 0.1, 0.3, 0.3, 1e-8, st["p_fn"], st["p_ft"], st["p_n"], st["p_s"], st["p_t"],
                     st["p_gap"], st["p_fd"])
             live = np.zeros(n_p, np.uint8)
