@@ -605,13 +605,10 @@ class BeamContact:
         self._e_fric += e_f
         self._e_off += e_o
         out = f if f.dtype == np.float64 and f.flags.c_contiguous else np.zeros(f.shape)
-        p = self._pairs.shape[0]
-        n_parts = SCATTER_PARTS if p >= SCATTER_PARTS_MIN_PAIRS else 1  # (not the threads: the same forces)
-        cuts = (np.arange(n_parts + 1, dtype=np.int64) * p) // n_parts
-        bufs = self._pooled("scatter", (n_parts - 1, out.shape[0], 3), np.float64, None)
+        bufs = self._pooled("scatter", (self._scatter_cuts.size - 2, out.shape[0], 3), np.float64, None)
         self.n_active = (_k._scatter_forces_par if self._par else _k._scatter_forces)(
             self._el, self._pairs, self._p_fn, self._p_ft, self._p_n, self._p_s, self._p_t, out, x, self._p_fd,
-            self._groups, self._p_live, cuts, bufs)
+            self._groups, self._p_live, self._scatter_cuts, bufs)
         if out is not f:
             f += out
         t2 = time.perf_counter()
@@ -756,11 +753,8 @@ class BeamContact:
                 self._grp_a, self._grp_b, self._n_grp = _k._pair_groups(self._pairs, self._chain, self._n_chain)
             self._g_start, self._g_ent = _k._group_ends(self._grp_a, self._grp_b, self._n_grp)
             self._g_mark = self._pooled("g_mark", (self._n_grp,), np.uint8, 0)
-            sw_a = np.empty(p)  # side weights: each group's (read once per group by the pair kernel)
-            _k._side_weights(self._pairs, self._chain, self._side_weight, sw_a)
-            self._g_sw = np.empty(self._n_grp)
-            self._g_sw[self._grp_a] = sw_a
-            self._g_sw[self._grp_b] = 1.0 - sw_a
+            self._g_sw = np.empty(self._n_grp)  # side weights, one per group (read once per group)
+            _k._side_weights(self._pairs, self._chain, self._side_weight, self._grp_a, self._grp_b, self._g_sw)
         else:  # the node rules never read the groups
             self._grp_a = self._grp_b = np.zeros(p, np.int64)
             self._g_start = self._g_ent = np.zeros(1, np.int64)
@@ -787,6 +781,8 @@ class BeamContact:
         self._g_ref = np.zeros(p)  # gaps at the last build [m] (filled by _rebuild / set_state)
         self._work = self._pooled("work", (2, p), np.float64, None)  # scratch of the pair kernel
         self._slots = self._pooled("slots", (2 * p, 2), np.float64, None)  # (per pair end, for the groups)
+        n_parts = SCATTER_PARTS if p >= SCATTER_PARTS_MIN_PAIRS else 1  # (not the threads: the same forces)
+        self._scatter_cuts = (np.arange(n_parts + 1, dtype=np.int64) * p) // n_parts  # pair ranges of the scatter
         self.n_active = 0
 
     def _pooled(self, name: str, shape: tuple, dtype, fill) -> np.ndarray:

@@ -1227,10 +1227,14 @@ def _group_ends(grp_a, grp_b, n_grp):
 
 
 @njit(cache=True)
-def _side_weights(pairs, elem_chain, weight, out):
-    """``out[k] = weight[chain of pairs[k, 0], chain of pairs[k, 1]]`` (the groups' side weights)."""
+def _side_weights(pairs, elem_chain, weight, grp_a, grp_b, out):
+    """Each group's side weight ``out[g] = weight[chain of its element, partner chain]`` (n_grp,),
+    written from the pairs' two ends (groups of :func:`_pair_groups`)."""
     for k in range(pairs.shape[0]):
-        out[k] = weight[elem_chain[pairs[k, 0]], elem_chain[pairs[k, 1]]]
+        ca = elem_chain[pairs[k, 0]]
+        cb = elem_chain[pairs[k, 1]]
+        out[grp_a[k]] = weight[ca, cb]
+        out[grp_b[k]] = weight[cb, ca]
 
 
 @njit(cache=True)
