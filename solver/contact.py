@@ -86,13 +86,15 @@ import numpy as np
 
 from ._kernels import contact as _k
 
-__all__ = ["BeamContact", "contact_radii", "group_side_weights"]
+__all__ = ["BeamContact", "contact_radii", "damped_step_factor", "group_side_weights"]
 
 logger = logging.getLogger(__name__)
 
 _OVERCLOSURE_MODES = ("report", "keep", "ramp")
 #: default soft-minimum width of a group, as a fraction of the median element contact radius (BeamContact smoothing_m)
 _SMOOTHING_RADII = 0.01
+#: contact damping ratio up to which the stable step's factor ``c`` was measured (the scenes' default)
+DAMPING_CALIBRATED = 0.3
 #: a partial rebuild searches again the elements whose skin margin fell below this fraction of the
 #: skin (with every oversize element) and keeps the other pairs; ...
 _PARTIAL_MARGIN = 0.25
@@ -109,6 +111,25 @@ PARALLEL_REBUILD_MIN_ELEMENTS = 2_000
 #: fixed number, not the threads', so the forces are the same bit for bit on any number of threads
 SCATTER_PARTS = 2
 SCATTER_PARTS_MIN_PAIRS = 20_000
+
+
+def damped_step_factor(damping_ratio: float) -> float:
+    """Factor (<= 1) on a penalty spring's stable step for its damping ratio ζ.
+
+    The integrator's leap-frog (damping on the lagged half-step velocity) is stable for a damped
+    spring up to ``dt = (2 / ω) f(ζ)``, ``f(ζ) = sqrt(1 + ζ²) − ζ`` (the central-difference bound of
+    Belytschko, Liu & Moran, *Nonlinear Finite Elements*; tested against the amplification
+    matrix): damping shortens the step. The contact's factors ``c`` (:meth:`BeamContact.stable_dt`)
+    were measured with ζ up to :data:`DAMPING_CALIBRATED`, so the factor is ``f(ζ) / f(0.3)`` above
+    it and 1 below (the scenes' and the class's defaults are unchanged). 1 mm ring-spun yarn,
+    20 mm/min to 30 %: ζ = 0.6 at the ζ = 0.3 step warned of chatter at 5,000 steps and ended with
+    an energy-balance error of 1.2e-3; with the factor (0.761) 5.2e-7 (docs/solver.md).
+    """
+    z = float(damping_ratio)
+    if z <= DAMPING_CALIBRATED:
+        return 1.0
+    z0 = DAMPING_CALIBRATED
+    return (math.sqrt(1.0 + z * z) - z) / (math.sqrt(1.0 + z0 * z0) - z0)
 
 
 def _input_error(msg: str) -> Exception:
@@ -326,7 +347,8 @@ class BeamContact:
         Contact damping as a fraction of critical for the pair's effective mass (0: none). The
         scenes use 0.3 (``[contact] damping_ratio``): in dense yarns over tens of thousands of
         steps it halved the energy that the penalty's step-to-step chatter creates (docs/solver.md,
-        "Contact damping and the energy balance of long runs").
+        "Contact damping and the energy balance of long runs"). Above 0.3 the stable step
+        shortens with it (:func:`damped_step_factor`).
     exclusion_radii : float, default 2.0
         Same-fibre segments closer than ``exclusion_radii · (r_i + r_j)`` along
         the fibre never contact (beside segments sharing a node).
@@ -625,9 +647,12 @@ class BeamContact:
         ``c = 2`` an element blew up at 25 % strain, with ``c = 4`` it runs to 30 %. With the soft
         group minimum, ``c = 2`` on the 1 mm ring-spun yarn (μ 0.3, mass scaling 1e9) also ran
         away (the solver's kinetic-energy stop) after 1,100 steps at about 25 % strain.
+        Contact damping above 0.3 shortens it by :func:`damped_step_factor`.
         """
         k = (4.0 if self._groups else 1.0) * max(self.stiffness_N_m, self.tangential_stiffness_N_m)
-        return math.sqrt(self._m_min / k) if self._m_min > 0 and k > 0 else math.inf
+        if not (self._m_min > 0 and k > 0):
+            return math.inf
+        return math.sqrt(self._m_min / k) * damped_step_factor(self.damping_ratio)
 
     def energies(self) -> dict[str, float]:
         """Contact energies [J]; their sum is the work done against the contact forces."""

@@ -689,8 +689,9 @@ class Simulation:
                 self._hf_warned = True
                 logger.warning("%.0f %% of the kinetic energy alternates from step to step at t = %.4g s after %d "
                                "steps: modes vibrate at close to two steps per period (contact chatter in dense "
-                               "contact?); the energy balance error is %.3g. Lower dt_safety (or raise the "
-                               "contact damping, [contact] damping_ratio)", 100.0 * share, self.t, self.n_steps,
+                               "contact?); the energy balance error is %.3g. Lower dt_safety, or raise the "
+                               "contact damping ([contact] damping_ratio; above 0.3 the contact's stable step "
+                               "shortens with it)", 100.0 * share, self.t, self.n_steps,
                                e["energy_balance_error"])
         # energy supplied: work of reference points and loads, initial energy, and what providers
         # put in (their stores and sinks are >= 0; a negative entry, such as a moving wall's or

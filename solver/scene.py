@@ -367,7 +367,9 @@ class ContactConfig:
         penalty springs' step-to-step chatter in dense yarns puts into the normal contact. 1 mm
         ring-spun yarn, μ 0.3, 20 mm/min to 30 % (8,900 steps; the beam strains before the chord
         stretch): energy-balance error 2.05 % with 0.1, 0.92 % with 0.3, force at 30 % 18.96 N
-        both; 0.6 over-damps the explicit step (the leap-frog kinetic energy turns negative).
+        both. Above 0.3 the contact's stable step shortens with the damping
+        (:func:`solver.contact.damped_step_factor`: 0.76 at 0.6, 0.56 at 1); at the 0.3 step 0.6
+        over-damped the explicit step (chatter, the leap-frog kinetic energy turned negative).
     threads : {"auto", "serial", "rebuild", "parallel"}
         Numba threads for contact: ``"auto"`` (default) as ``"parallel"`` for models of at least
         ``solver.contact.PARALLEL_MIN_ELEMENTS`` (2,000) elements when numba has two threads or

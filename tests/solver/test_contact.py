@@ -192,6 +192,34 @@ def test_default_stiffness_and_stable_dt():
     assert c100.stable_dt() == pytest.approx(c.stable_dt() / 10)
 
 
+@pytest.mark.parametrize("zeta", [0.0, 0.1, 0.3, 0.6, 1.0])
+def test_damped_step_factor_is_the_leapfrog_limit_of_a_damped_spring(zeta):
+    """The damped factor follows the stability limit of the integrator's leap-frog (damping on the
+    lagged half-step velocity), normalised to the calibrated ratio 0.3 and never above 1; the
+    contact's stable step carries it. (A rigid wall's step, half the undamped limit of its one
+    spring per node, stays stable up to damping 1 at dt_safety 0.8: 0.8 < 2 (sqrt(2) - 1).)"""
+    from solver.contact import DAMPING_CALIBRATED, damped_step_factor
+
+    def limit(z):  # largest dt * omega / 2 with spectral radius <= 1, by bisection
+        def stable(dt):
+            a = np.array([[1 - dt * dt, dt * (1 - 2 * z * dt)], [-dt, 1 - 2 * z * dt]])  # (x_n, v_n-1/2)
+            return max(abs(np.linalg.eigvals(a))) <= 1 + 1e-12
+        lo, hi = 0.1, 2.0
+        for _ in range(60):
+            lo, hi = ((lo + hi) / 2, hi) if stable((lo + hi) / 2) else (lo, (lo + hi) / 2)
+        return lo
+
+    expect = min(1.0, limit(zeta) / limit(DAMPING_CALIBRATED))
+    assert damped_step_factor(zeta) == pytest.approx(expect, rel=1e-6)
+    x0, el = crossing_pair()
+    m = np.full(len(x0), 2e-9)
+    c0, c = BeamContact(damping_ratio=0.0), BeamContact(damping_ratio=zeta)
+    for p in (c0, c):
+        p.prepare(make_system(x0, el), m)
+    assert c.stable_dt() == pytest.approx(damped_step_factor(zeta) * c0.stable_dt(), rel=1e-12)
+    assert 0.8 < 2 * limit(1.0)  # (the walls' margin, above)
+
+
 @pytest.mark.parametrize("mu", [0.1, 0.5])
 def test_friction_stick_then_slip_and_dissipation(mu):
     x0, el = crossing_pair(n_el=3)  # A's middle inside an element

@@ -201,18 +201,19 @@ def test_group_side_weights_fine_side_carries_a_coarse_partner():
 
 def test_capstan_fibre_shared_weights_hard_minimum_hops_soft_minimum_closes(monkeypatch):
     # the diagnosis: with weight 1/2 from the core's side, the core element's one (hard) group
-    # minimum hops between the ~25 near-equal contacts of the wrapped fibre: the energy check
-    # stops the run; a soft minimum half the fibre radius wide shares the force among them and
+    # minimum hops between the ~25 near-equal contacts of the wrapped fibre: the balance opens by
+    # several % (at the undamped contact step, before the damped step factor: past the 5 %
+    # tolerance, a stop); a soft minimum half the fibre radius wide shares the force among them and
     # closes the balance (the default, 1 % of the median radius = 2 nm, is too narrow for this
-    # contrived case and also stops; the scenes use the fine side's groups only, which pass)
+    # contrived case; the scenes use the fine side's groups only, which pass)
     from solver import contact
     from solver.verify.contact_cases import capstan_case
 
     # (48 elements per turn, the case's earlier default: the hops there trip the energy check)
     monkeypatch.setattr(contact, "group_side_weights", lambda length, r, chain, n: np.full((n, n), 0.5))
-    with pytest.raises(SolverInstability, match="energy balance"):
-        capstan_case(np.pi, 0.3, partner="fibre", pairing="groups", smoothing_m=0.0, elements_per_turn=48)
+    hard = capstan_case(np.pi, 0.3, partner="fibre", pairing="groups", smoothing_m=0.0, elements_per_turn=48)
     soft = capstan_case(np.pi, 0.3, partner="fibre", pairing="groups", smoothing_m=1e-7, elements_per_turn=48)
+    assert hard["energy_balance_error"] > 0.01  # (measured 3.5 %)
     assert soft["energy_balance_error"] < 1e-5 and soft["error"] < 0.02 and soft["backward_error"] < 0.02
     monkeypatch.undo()
     assert capstan_case(np.pi, 0.3, partner="fibre", pairing="groups")["energy_balance_error"] < 1e-6
