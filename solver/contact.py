@@ -54,8 +54,9 @@ Model
   force is conservative and the energy balance closes.
 * Normal: penalty ``k_n (-g)`` plus damping ``2 ζ sqrt(k_n m_eff)`` on the
   approach speed, never adhesive. ``k_n`` defaults to
-  ``0.25 · penalty_scale · E1 · π r² / L`` (median element), which keeps the
-  contact's own stable step near the beams' axial step; :meth:`stable_dt`
+  ``0.25 · penalty_scale · E1 · π r² / L`` (median element), which puts the
+  contact's own stable step at the beams' axial step for the median element's nodes
+  (the lightest nodes set it lower: :func:`default_stiffness`); :meth:`stable_dt`
   reports it to the integrator.
 * Friction: a tangential spring ``k_t = tangential_ratio · k_n`` per pair
   (elastic stick), capped at ``μ N`` (slip); the spring is carried while the
@@ -231,9 +232,14 @@ def system_arrays(system: Any) -> dict[str, np.ndarray]:
 def default_stiffness(system: Any, radius: np.ndarray, length: np.ndarray, penalty_scale: float) -> float:
     """Penalty stiffness [N/m]: ``0.25 · penalty_scale · E1 · π r² / L`` of the median element.
 
-    With lumped masses the contact's stable step ``sqrt(m_min / k)`` is then
-    about √2 times the beams' axial step ``L sqrt(ρ / E1)`` whatever the mass
-    scaling, so contact does not shorten the step at ``penalty_scale = 1``.
+    For a node of the median element (lumped mass ``ρ π r² L``) the spring's step
+    ``sqrt(m / k)`` is then twice the beams' axial step ``L sqrt(ρ / E1)`` whatever the
+    mass scaling, and ``sqrt(m / 4 k)`` of the group pairing equals it. The contact's step
+    is set by the lightest node, though: a fibre end (half that mass) of the thinnest fibre.
+    Measured on the ring-spun yarn (groups): 0.61 of the beams' step at 1 mm (1.26e-4 against
+    2.08e-4 s, the lightest node 0.36 of a median element's node), 0.66 at 15 mm (1.02e-4 against
+    1.55e-4 s), so there the contact sets the step (docs/solver.md, "Contact: the penalty and
+    the step").
     """
     mat = getattr(system, "material", None)
     e1 = None
