@@ -9,10 +9,17 @@ five):
   whose closest points pass 1 of the pair kernel computes);
 - the segment–segment closest points of those pairs and their centreline distances, with
   nothing else (no forces, friction or group minima);
-- the whole contact step (serial contact kernels too, rebuilds included).
+- the whole contact step (serial contact kernels too, rebuilds included);
+- an estimate for another contact model: a node-to-segment pass over the (node, partner fibre)
+  contacts of the pairs in contact (each node of both fibres against the partner's segments, the
+  partner element tracked by walking along its chain; gap, normal, penalty and damping, Coulomb
+  stick spring, scatter to three nodes). It is a prototype for timing only: no candidate list or
+  its upkeep, no energy bookkeeping, no treatment of kinks, and it does not enter the solver.
 
 and prints the counts per element (candidates, not provably apart, in contact) and the ratios to
-the contact-free step. Whatever the rest of the contact costs, the closest points are its floor.
+the contact-free step. Whatever the rest of the contact costs, the closest points are the floor of
+a segment-pair narrow phase; the node-to-segment row shows what one evaluation per node and
+partner fibre would cost instead.
 
 Usage::
 
@@ -64,6 +71,116 @@ def _loads_only(x, el, pairs, idx, out):
         out[q] = (x[a0, 0] + x[a1, 1] + x[a0, 2] + x[a1, 0]) * (x[b0, 0] + x[b1, 1] + x[b1, 2] + x[b0, 1])
 
 
+@njit(cache=True)
+def _node_to_segment(x, v, el, nxt, prv, r, node_r, m, cn, ce, ut, kn, kt, zeta, mu, dt, f):
+    """Node-to-segment penalty, damping and Coulomb friction for contacts (node cn[k], partner
+    element ce[k], tracked in place), forces added to f; returns the elastic energy (timing prototype)."""
+    e_el = 0.0
+    for k in range(cn.shape[0]):
+        p = cn[k]
+        e = ce[k]
+        t = 0.0
+        for _ in range(3):  # walk along the partner chain to the segment that p projects into
+            a0 = el[e, 0]
+            a1 = el[e, 1]
+            dx = x[a1, 0] - x[a0, 0]
+            dy = x[a1, 1] - x[a0, 1]
+            dz = x[a1, 2] - x[a0, 2]
+            t = ((x[p, 0] - x[a0, 0]) * dx + (x[p, 1] - x[a0, 1]) * dy + (x[p, 2] - x[a0, 2]) * dz) / (
+                dx * dx + dy * dy + dz * dz)
+            if t < 0.0 and prv[e] >= 0:
+                e = prv[e]
+            elif t > 1.0 and nxt[e] >= 0:
+                e = nxt[e]
+            else:
+                break
+        ce[k] = e
+        t = min(max(t, 0.0), 1.0)
+        a0 = el[e, 0]
+        a1 = el[e, 1]
+        cx = x[p, 0] - (x[a0, 0] + t * (x[a1, 0] - x[a0, 0]))
+        cy = x[p, 1] - (x[a0, 1] + t * (x[a1, 1] - x[a0, 1]))
+        cz = x[p, 2] - (x[a0, 2] + t * (x[a1, 2] - x[a0, 2]))
+        d = np.sqrt(cx * cx + cy * cy + cz * cz)
+        g = d - node_r[p] - r[e]
+        if g >= 0.0:
+            ut[k, 0] = 0.0
+            ut[k, 1] = 0.0
+            ut[k, 2] = 0.0
+            continue
+        nx = cx / d
+        ny = cy / d
+        nz = cz / d
+        vx = v[p, 0] - (v[a0, 0] + t * (v[a1, 0] - v[a0, 0]))
+        vy = v[p, 1] - (v[a0, 1] + t * (v[a1, 1] - v[a0, 1]))
+        vz = v[p, 2] - (v[a0, 2] + t * (v[a1, 2] - v[a0, 2]))
+        vn = vx * nx + vy * ny + vz * nz
+        mj = (1.0 - t) * m[a0] + t * m[a1]
+        meff = m[p] * mj / (m[p] + mj)
+        fn = -0.5 * kn * g - 2.0 * zeta * np.sqrt(0.5 * kn * meff) * vn  # (half from each side)
+        if fn < 0.0:
+            fn = 0.0
+        e_el += 0.25 * kn * g * g
+        ux = ut[k, 0] + (vx - vn * nx) * dt
+        uy = ut[k, 1] + (vy - vn * ny) * dt
+        uz = ut[k, 2] + (vz - vn * nz) * dt
+        un = ux * nx + uy * ny + uz * nz
+        ux -= un * nx
+        uy -= un * ny
+        uz -= un * nz
+        ftx = -kt * ux
+        fty = -kt * uy
+        ftz = -kt * uz
+        ftm = np.sqrt(ftx * ftx + fty * fty + ftz * ftz)
+        if ftm > mu * fn:
+            sc = mu * fn / ftm
+            ftx *= sc
+            fty *= sc
+            ftz *= sc
+            ux = -ftx / kt
+            uy = -fty / kt
+            uz = -ftz / kt
+        ut[k, 0] = ux
+        ut[k, 1] = uy
+        ut[k, 2] = uz
+        fx = fn * nx + ftx
+        fy = fn * ny + fty
+        fz = fn * nz + ftz
+        f[p, 0] += fx
+        f[p, 1] += fy
+        f[p, 2] += fz
+        f[a0, 0] -= (1.0 - t) * fx
+        f[a0, 1] -= (1.0 - t) * fy
+        f[a0, 2] -= (1.0 - t) * fz
+        f[a1, 0] -= t * fx
+        f[a1, 1] -= t * fy
+        f[a1, 2] -= t * fz
+    return e_el
+
+
+def _node_contacts(c, n_nodes: int):
+    """(node, partner element) of each (node, partner fibre) contact of the pairs in contact, the
+    chains' previous / next elements and the nodes' radii, for :func:`_node_to_segment`."""
+    el, chain, r = c._el, c._chain, c._r
+    E = el.shape[0]
+    nxt = np.full(E, -1, np.int64)
+    prv = np.full(E, -1, np.int64)
+    by_start = np.full(n_nodes, -1, np.int64)
+    by_start[el[:, 0]] = np.arange(E)  # (chains: the element starting at a node, one per node)
+    f = by_start[el[:, 1]]
+    ok = (f >= 0) & (chain[np.maximum(f, 0)] == chain)
+    nxt[ok] = f[ok]
+    prv[f[ok]] = np.flatnonzero(ok)
+    a = c._pairs[c._p_fn > 0]
+    nodes = np.r_[el[a[:, 0], 0], el[a[:, 0], 1], el[a[:, 1], 0], el[a[:, 1], 1]]
+    start = np.r_[a[:, 1], a[:, 1], a[:, 0], a[:, 0]]
+    _, first = np.unique(nodes.astype(np.int64) * (int(chain.max()) + 1) + chain[start], return_index=True)
+    node_r = np.zeros(n_nodes)
+    node_r[el[:, 0]] = r
+    node_r[el[:, 1]] = r
+    return np.ascontiguousarray(nodes[first]), np.ascontiguousarray(start[first]), nxt, prv, node_r
+
+
 def _case(mm: float, contact: bool):
     return ring_spun_case(mm, contact={"friction": 0.3, "threads": "serial"} if contact else None,
                           solver={"threads": "serial"})
@@ -93,7 +210,13 @@ def main(argv=None) -> None:
     out = np.zeros(len(idx))
     _closest_only(x, el, pairs, idx, out)
     _loads_only(x, el, pairs, idx, out)
-    res = {"free": [], "loads": [], "closest": [], "contact": []}
+    cn, ce, nxt, prv, node_r = _node_contacts(c, x.shape[0])
+    v, m = np.ascontiguousarray(sim.v), np.ascontiguousarray(sim.mass_kg)
+    ut, fn2s = np.zeros((len(cn), 3)), np.zeros_like(x)
+    n2s = (x, v, el, nxt, prv, c._r, node_r, m, cn, ce, ut, c.stiffness_N_m, c.tangential_stiffness_N_m,
+           c.damping_ratio, 0.3, sim.dt, fn2s)
+    _node_to_segment(*n2s)
+    res = {"free": [], "loads": [], "closest": [], "contact": [], "n2s": []}
     for _ in range(5):
         t = time.process_time()
         free.step(100)
@@ -104,6 +227,9 @@ def main(argv=None) -> None:
         t = time.process_time()
         _closest_only(x, el, pairs, idx, out)
         res["closest"].append(time.process_time() - t)
+        t = time.process_time()
+        _node_to_segment(*n2s)
+        res["n2s"].append(time.process_time() - t)
         t = time.process_time()
         sim.step(20)
         res["contact"].append((time.process_time() - t) / 20)
@@ -120,6 +246,9 @@ def main(argv=None) -> None:
           f"{b['contact'] / b['free']:>11.2f}")
     print(f"closest points of the pairs in contact only: {b['closest'] * n_act / len(idx) / b['free']:.2f} x the "
           "contact-free step")
+    print(f"{'node-to-segment pass (estimate, see above)':<44} {1e3 * b['n2s']:>8.2f} {1e9 * b['n2s'] / len(cn):>8.1f} "
+          f"{b['n2s'] / b['free']:>11.2f}   ({len(cn)} (node, partner fibre) contacts, "
+          f"{len(cn) / max(n_act, 1):.2f} per pair in contact; ns per contact)")
 
 
 if __name__ == "__main__":
