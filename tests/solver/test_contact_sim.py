@@ -88,6 +88,22 @@ def test_dense_bundle_stays_clean_with_high_friction_or_stiff_penalty(mu, penalt
     assert sim.dt <= 0.8 * c.stable_dt() * (1 + 1e-9)
 
 
+def test_heavy_contact_damping_shortens_the_step_and_keeps_the_balance():
+    """Contact damping 1 on the dense bundle: the step shortens by the damped factor and the energy
+    balance stays closed (at the undamped step it was 1.04e-3, against 3.1e-5 with damping 0.3)."""
+    from solver.contact import damped_step_factor
+
+    s, nn = dense_bundle()
+    sims = {}
+    for zeta in (0.3, 1.0):
+        c = BeamContact(friction=0.3, damping_ratio=zeta, pairing="groups", overclosure="keep")
+        sims[zeta] = Simulation(s, bundle_bcs(7, nn), [c], mass_scaling=1e4)
+        sims[zeta].run(4e-5)
+    assert sims[1.0].dt == pytest.approx(damped_step_factor(1.0) * sims[0.3].dt, rel=1e-12)
+    assert sims[1.0].energies()["energy_balance_error"] < 1e-4  # (measured 6.2e-6)
+    assert sims[0.3].energies()["energy_balance_error"] < 1e-4
+
+
 @pytest.mark.parametrize("mode", ["report", "ramp"])
 def test_stiff_penalty_runs_or_stops_cleanly(mode):
     """Penalty x 100 pushing 1 um overclosures apart: the step follows the penalty; the run either
