@@ -12,8 +12,8 @@ five):
 - the whole contact step (serial contact kernels too, rebuilds included);
 - an estimate for another contact model: a node-to-segment pass over the (node, partner fibre)
   contacts of the pairs in contact (each node of both fibres against the partner's segments, the
-  partner element tracked by walking along its chain; gap, normal, penalty and damping, Coulomb
-  stick spring, scatter to three nodes). It is a prototype for timing only: no candidate list or
+  partner element tracked by walking along its chain; gap, normal, penalty and damping, the
+  solver's Coulomb stick spring, scatter to three nodes). It is a prototype for timing only: no candidate list or
   its upkeep, no energy bookkeeping, no treatment of kinks, and it does not enter the solver.
 
 and prints the counts per element (candidates, not provably apart, in contact) and the ratios to
@@ -40,7 +40,7 @@ from numba import njit
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from ct2fibre._shared._segment_kernels import segment_closest_params  # noqa: E402
-from solver._kernels.contact import _LB_TOL, _SM_CUT  # noqa: E402
+from solver._kernels.contact import _LB_TOL, _SM_CUT, _coulomb, _tangent_spring  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _yarn_scene import ring_spun_case  # noqa: E402
@@ -121,25 +121,12 @@ def _node_to_segment(x, v, el, nxt, prv, r, node_r, m, cn, ce, ut, kn, kt, zeta,
         if fn < 0.0:
             fn = 0.0
         e_el += 0.25 * kn * g * g
-        ux = ut[k, 0] + (vx - vn * nx) * dt
-        uy = ut[k, 1] + (vy - vn * ny) * dt
-        uz = ut[k, 2] + (vz - vn * nz) * dt
-        un = ux * nx + uy * ny + uz * nz
-        ux -= un * nx
-        uy -= un * ny
-        uz -= un * nz
-        ftx = -kt * ux
-        fty = -kt * uy
-        ftz = -kt * uz
-        ftm = np.sqrt(ftx * ftx + fty * fty + ftz * ftz)
-        if ftm > mu * fn:
-            sc = mu * fn / ftm
-            ftx *= sc
-            fty *= sc
-            ftz *= sc
-            ux = -ftx / kt
-            uy = -fty / kt
-            uz = -ftz / kt
+        vtx = vx - vn * nx
+        vty = vy - vn * ny
+        vtz = vz - vn * nz
+        ux, uy, uz, _ = _tangent_spring(ut[k, 0], ut[k, 1], ut[k, 2], nx, ny, nz)  # (the solver's friction)
+        ftx, fty, ftz, ux, uy, uz, _ = _coulomb(ux + vtx * dt, uy + vty * dt, uz + vtz * dt, vtx, vty, vtz,
+                                                0.5 * kt, 2.0 * zeta * np.sqrt(0.5 * kt * meff), mu * fn)
         ut[k, 0] = ux
         ut[k, 1] = uy
         ut[k, 2] = uz
