@@ -17,6 +17,7 @@ Examples
 
 from .bc import FixedNodes, NodalLoad, ReferencePoint, SmoothRamp
 from .contact import BeamContact
+from .node_contact import NodeChainContact
 from .integrate import ForceProvider, Simulation, SolverInstability
 from .material import Material
 from .system import BeamSystem
@@ -25,5 +26,5 @@ from .walls import RigidCylinder, RigidPlane
 
 __all__ = [
     "Material", "BeamSystem", "ReferencePoint", "FixedNodes", "NodalLoad", "SmoothRamp", "Simulation",
-    "SolverInstability", "ForceProvider", "BeamContact", "RigidPlane", "RigidCylinder", "run_scene", "RunResult",
+    "SolverInstability", "ForceProvider", "BeamContact", "NodeChainContact", "RigidPlane", "RigidCylinder", "run_scene", "RunResult",
 ]

@@ -163,7 +163,9 @@ def system_arrays(system: Any) -> dict[str, np.ndarray]:
     ``s_lo``/``s_hi`` (E,) arc coordinates of each element's ends along its
     fibre [m], ``drop_end`` (E, 2) bool, ``node_radius`` (N,), ``node_fibre`` (N,),
     ``length`` (E,) current element lengths [m], ``chain`` (E,) int64 connected
-    chain (component of the element graph) of each element.
+    chain (component of the element graph) of each element, ``s_node`` (N,) arc coordinate of
+    each node along its chain [m], ``rest_length`` (E,) the system's rest lengths [m] (None
+    without ``rest_length_m``).
     """
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components, dijkstra
@@ -226,7 +228,8 @@ def system_arrays(system: Any) -> dict[str, np.ndarray]:
     return dict(x0=x0, elements=el, radius=r, fibre=fibre, chain=np.asarray(label[el[:, 0]], np.int64),
                 s_lo=s_lo, s_hi=s_hi,
                 drop_end=np.ascontiguousarray(drop_end), nbr_node=nbr_node, node_radius=node_radius,
-                node_fibre=node_fibre, length=length)
+                node_fibre=node_fibre, length=length, s_node=s_node,
+                rest_length=None if rest is None else np.asarray(rest, np.float64))
 
 
 def default_stiffness(system: Any, radius: np.ndarray, length: np.ndarray, penalty_scale: float) -> float:
@@ -534,13 +537,21 @@ class BeamContact:
         self._margin = np.zeros(self._el.shape[0])  # skin margins now [m]
         self._r_hi = 2.0 * float(self._r.max()) if self._r.size else 0.0
         self._r_lo = 2.0 * float(self._r.min()) if self._r.size else 0.0
+        self._prepare_arrays(a)
         self._alloc(0)
         self._x_ref = a["x0"].copy()
         # a writable copy: the same kernel signatures as the steps' (a read-only x0 would load
         # a second compiled version of each kernel at the first rebuild of the run)
         self._rebuild(np.array(a["x0"], np.float64))
-        # initial overclosures: one force evaluation at rest (same pair rules as the steps)
-        x0 = a["x0"]
+        self._initial_overclosures(a["x0"])
+        self._prepared = True
+
+    def _prepare_arrays(self, a: dict) -> None:
+        """Hook for subclasses: more arrays from :func:`system_arrays` before the first build."""
+
+    def _initial_overclosures(self, x0: np.ndarray) -> None:
+        """Find the initial penetrations at ``x0`` (``initial_overclosures``) and treat them as
+        ``overclosure`` says: one force evaluation at rest with the pair rules of the steps."""
         self._disp_el[:] = 0.0
         e_unit = self._unit_evaluation(x0)
         over = self._p_fn > 0  # pairs that act (count, depth)
@@ -559,7 +570,6 @@ class BeamContact:
                 self._unbias_offsets(x0)
             else:  # stored at t = 0: the integrator books it as initial energy (no spurious energy)
                 self._e_el = self.stiffness_N_m * e_unit
-        self._prepared = True
 
     def _unit_evaluation(self, x0: np.ndarray) -> float:
         """Pair forces at rest at ``x0`` with unit stiffness; returns the elastic energy per N/m."""
@@ -600,17 +610,9 @@ class BeamContact:
             e_d -= 0.5 * float(dt) * _k._power(self._legacy_nodes[0], v)
             e_f -= 0.5 * float(dt) * _k._power(self._legacy_nodes[1], v)
             self._legacy_nodes = None
-        _, self._sigma = _k._affine_skin_test(x, self._x_ref, self._xc, self._minv, self._skin,
-                                              self._r_hi, self._r_lo, self._el, self._node_disp,
-                                              self._disp_el, self._mom)
-        least = _k._credit_margins(self._credit, self._r, self._disp_el, self._sigma, self._margin)
-        if 2.0 * least <= _k._SKIN_TOL * self._skin:
-            # the last step's second half of damping and friction work, before its pairs go
-            pd, pf = _k._pending_work(self._el, self._pairs, v, self._p_fd, self._p_ft, self._p_n,
-                                      self._p_s, self._p_t, float(dt))
-            e_d += pd
-            e_f += pf
-            self._rebuild(x, partial=True)
+        pd, pf = self._skin_test(x, v, float(dt))
+        e_d += pd
+        e_f += pf
         t1 = time.perf_counter()
         if self.overclosure == "ramp":
             w = _smooth_weight(float(t), self.overclosure_ramp_s)
@@ -642,6 +644,24 @@ class BeamContact:
         t2 = time.perf_counter()
         self.search_time_s += t1 - t0
         self.force_time_s += t2 - t1
+
+    def _skin_test(self, x: np.ndarray, v: np.ndarray, dt: float) -> tuple[float, float]:
+        """The Verlet skin test at ``x``, and a (partial) rebuild when it fails; returns the last
+        step's second half of damping and friction work [J] booked before its pairs go."""
+        _, self._sigma = _k._affine_skin_test(x, self._x_ref, self._xc, self._minv, self._skin,
+                                              self._r_hi, self._r_lo, self._el, self._node_disp,
+                                              self._disp_el, self._mom)
+        least = _k._credit_margins(self._credit, self._r, self._disp_el, self._sigma, self._margin)
+        if 2.0 * least > _k._SKIN_TOL * self._skin:
+            return 0.0, 0.0
+        pending = self._pending_work(v, dt)
+        self._rebuild(x, partial=True)
+        return pending
+
+    def _pending_work(self, v: np.ndarray, dt: float) -> tuple[float, float]:
+        """Second half of the last step's damping and friction work [J] at velocities ``v``."""
+        return _k._pending_work(self._el, self._pairs, v, self._p_fd, self._p_ft, self._p_n,
+                                self._p_s, self._p_t, dt)
 
     def stable_dt(self) -> float:
         """Stable step of the penalty springs, ``sqrt(m_min / (c max(k_n, k_t)))`` [s].

@@ -353,9 +353,12 @@ class ContactConfig:
         listed, and the list is rebuilt once the motion since the last build could close the
         skin (a bound on the relative motion, see :class:`solver.BeamContact`). Default (none):
         the mean fibre radius. Larger: fewer rebuilds, more listed pairs.
-    pairing : {"groups", "nodes"}
+    pairing : {"groups", "nodes", "node-chain"}
         How segment pairs become contacts (:class:`solver.BeamContact`): ``"groups"`` (default,
-        a continuous contact potential for kinked tracked fibres) or ``"nodes"`` (node rules).
+        a continuous contact potential for kinked tracked fibres) or ``"nodes"`` (node rules);
+        ``"node-chain"``: each node against the nearest point of each partner fibre
+        (:class:`solver.NodeChainContact`; one evaluation per node and partner instead of per
+        segment pair; not with ``overclosure = "ramp"``).
     smoothing_um : float, optional
         With ``"groups"``: width (μm) of the soft minimum over the segment pairs of one element
         and one partner fibre, which shares a line contact smoothly among its near-equal pairs
@@ -399,8 +402,14 @@ class ContactConfig:
         _num("contact", "friction", self.friction, lo=0, hi=2)
         _num("contact", "penalty_scale", self.penalty_scale, lo=0, lo_open=True)
         _choice("contact", "overclosure", self.overclosure, ("keep", "report", "ramp"))
-        _choice("contact", "pairing", self.pairing, ("groups", "nodes"))
+        _choice("contact", "pairing", self.pairing, ("groups", "nodes", "node-chain"))
         _choice("contact", "threads", self.threads, ("auto", "serial", "rebuild", "parallel"))
+        if self.pairing == "node-chain" and self.overclosure == "ramp":
+            raise InputError(f'{_where("contact", "overclosure")} = "ramp" is not offered with pairing = '
+                             '"node-chain"; use "keep" or "report", or pairing = "groups"')
+        if self.pairing == "node-chain" and self.smoothing_um is not None:
+            raise InputError(f'{_where("contact", "smoothing_um")} applies to pairing = "groups" only '
+                             '(the node-chain contact has no minimum over pairs to smooth); remove it')
 
 
 @dataclass(frozen=True)

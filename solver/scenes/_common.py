@@ -76,6 +76,11 @@ def contact_providers(scene: Scene, t_end_s: float = 1.0) -> list:
         kw["smoothing_m"] = c.smoothing_um * 1e-6
     if c.overclosure == "ramp":
         kw["overclosure_ramp_s"] = 0.05 * t_end_s
+    if c.pairing == "node-chain":
+        from ..node_contact import NodeChainContact
+
+        kw.pop("pairing")
+        return [NodeChainContact(**kw)]
     return [BeamContact(**kw)]
 
 

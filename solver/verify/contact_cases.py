@@ -53,6 +53,19 @@ def _chain_elements(n_nodes, offset=0):
     return np.c_[i, i + 1]
 
 
+def _beam_contact(pairing: str, **kw):
+    """The beam-beam contact provider of ``pairing``: ``"nodes"``/``"groups"`` (``BeamContact``)
+    or ``"node-chain"`` (``NodeChainContact``)."""
+    if pairing == "node-chain":
+        from ..node_contact import NodeChainContact
+
+        kw.pop("smoothing_m", None)
+        return NodeChainContact(**kw)
+    from ..contact import BeamContact
+
+    return BeamContact(pairing=pairing, **kw)
+
+
 # ------------------------------------------------------------------ capstan
 def capstan_case(theta_rad: float, mu: float, *, partner: str = "rigid", elements_per_turn: int = 96,
                  fibre_radius_m: float = 0.2e-6, cylinder_radius_m: float = 1e-3, strain: float = 0.02,
@@ -69,7 +82,7 @@ def capstan_case(theta_rad: float, mu: float, *, partner: str = "rigid", element
         (T2/T1 off by 4.6 % rigid, 2.9 % fibre; 1.5 % and 0.5 % with 96).
     strain : axial strain of the pulled end at slip.
     n_transits : duration of the run in axial wave transits of the fibre (default 100).
-    pairing : ``BeamContact`` pairing with ``partner="fibre"`` (``"nodes"`` or ``"groups"``).
+    pairing : beam-beam pairing with ``partner="fibre"`` (``"nodes"``, ``"groups"`` or ``"node-chain"``).
     smoothing_m : ``BeamContact`` soft group minimum width [m] (groups; default its default).
 
     Notes
@@ -82,7 +95,6 @@ def capstan_case(theta_rad: float, mu: float, *, partner: str = "rigid", element
     """
     from solver import BeamSystem, Material, NodalLoad, ReferencePoint, Simulation
 
-    from ..contact import BeamContact
     from ..walls import RigidCylinder
 
     r, Rc = float(fibre_radius_m), float(cylinder_radius_m)
@@ -116,7 +128,7 @@ def capstan_case(theta_rad: float, mu: float, *, partner: str = "rigid", element
         from solver import FixedNodes
 
         bcs_extra.append(FixedNodes(np.arange(n, n + 5)))
-        providers.append(BeamContact(friction=mu, damping_ratio=1.0, pairing=pairing, smoothing_m=smoothing_m))
+        providers.append(_beam_contact(pairing, friction=mu, damping_ratio=1.0, smoothing_m=smoothing_m))
     elif partner == "rigid":
         providers.append(RigidCylinder((0, 0, 0), (0, 0, 1), Rc, friction=mu, nodes=np.arange(n), damping_ratio=1.0))
     else:
@@ -190,7 +202,7 @@ def _capstan(partner, quick):
 
 # ------------------------------------------------------------------ stick-slip
 def stick_slip_case(mu: float = 0.3, *, radius_m: float = 5e-6, normal_force_N: float = 2e-4,
-                    duration_s: float = 4e-5, damping_per_s: float = 5e5) -> dict:
+                    duration_s: float = 4e-5, damping_per_s: float = 5e5, pairing: str = "nodes") -> dict:
     """A 3-element fibre on two fixed fibres, pressed by N and pulled along its axis by F = 2 μN t / T.
 
     Returns the force at slip onset relative to μN, the stick displacement, and
@@ -198,7 +210,6 @@ def stick_slip_case(mu: float = 0.3, *, radius_m: float = 5e-6, normal_force_N: 
     """
     from solver import BeamSystem, FixedNodes, Material, NodalLoad, Simulation
 
-    from ..contact import BeamContact
 
     r = radius_m
     Lf = 60 * r
@@ -208,7 +219,7 @@ def stick_slip_case(mu: float = 0.3, *, radius_m: float = 5e-6, normal_force_N: 
     x = np.vstack([top] + sup)
     el = np.vstack([_chain_elements(4), _chain_elements(3, 4), _chain_elements(3, 7)])
     system = BeamSystem.from_arrays(x, el, r, Material.pet(), element_fibre=np.array([0, 0, 0, 1, 1, 2, 2]))
-    c = BeamContact(friction=mu, damping_ratio=0.3)
+    c = _beam_contact(pairing, friction=mu, damping_ratio=0.3)
     N = normal_force_N
     w = np.array([1, 2, 2, 1]) / 6.0  # lumped weights of a uniform load
 
@@ -268,7 +279,7 @@ def _stick_slip(quick):
 
 # ------------------------------------------------------------------ impact
 def impact_case(dt_safety: float = 0.8, *, radius_m: float = 5e-6, speed_m_s: float = 1.0,
-                n_elements: int = 10) -> dict:
+                n_elements: int = 10, pairing: str = "nodes") -> dict:
     """Two free crossing fibres collide (no friction, no contact damping); energy drift.
 
     Fibre A moves at ``speed_m_s`` towards fibre B (at rest, crossing at 90°);
@@ -276,8 +287,6 @@ def impact_case(dt_safety: float = 0.8, *, radius_m: float = 5e-6, speed_m_s: fl
     contact), after the fibres have separated.
     """
     from solver import BeamSystem, Material, Simulation
-
-    from ..contact import BeamContact
 
     r = radius_m
     Lf = 30 * r
@@ -287,7 +296,7 @@ def impact_case(dt_safety: float = 0.8, *, radius_m: float = 5e-6, speed_m_s: fl
     b = np.c_[np.zeros(n), s * 1.1, np.zeros(n)]
     system = BeamSystem.from_arrays(np.vstack([a, b]), np.vstack([_chain_elements(n), _chain_elements(n, n)]),
                                     r, Material.pet())
-    c = BeamContact(friction=0.0, damping_ratio=0.0)
+    c = _beam_contact(pairing, friction=0.0, damping_ratio=0.0)
     sim = Simulation(system, [], [c], dt_safety=dt_safety, energy_tolerance=1.0)
     sim.v[:n, 2] = -speed_m_s
     t_end = 6 * 0.3 * r / speed_m_s + 20 * Lf / Material.pet().wave_speed_m_s
@@ -365,7 +374,8 @@ def costello_strand(R1: float, R2: float, alpha_rad: float, E: float, G_mod: flo
 
 def strand_case(rotation: str = "fixed", *, wire_radius_m: float = 5e-6, core_ratio: float = 1.2,
                 lay_angle_deg: float = 75.0, n_lays: float = 2.0, elements_per_lay: int = 48,
-                strain: float = 2e-3, penalty_scale: float = 30.0, n_transits: float = 60.0) -> dict:
+                strain: float = 2e-3, penalty_scale: float = 30.0, n_transits: float = 60.0,
+                pairing: str = "nodes") -> dict:
     """Seven-wire strand (straight core, six helical wires) in tension; axial stiffness and torque.
 
     Ends coupled to reference points: one fixed, the other pulled along the
@@ -377,8 +387,6 @@ def strand_case(rotation: str = "fixed", *, wire_radius_m: float = 5e-6, core_ra
     keeps the radial contact compliance small).
     """
     from solver import BeamSystem, Material, ReferencePoint, Simulation, SmoothRamp
-
-    from ..contact import BeamContact
 
     R2 = wire_radius_m
     R1 = core_ratio * R2
@@ -407,7 +415,7 @@ def strand_case(rotation: str = "fixed", *, wire_radius_m: float = 5e-6, core_ra
     rp_top = ReferencePoint(top, "restricted" if rotation == "fixed" else "free",
                             displacement=SmoothRamp((0.0, 0.0, strain * length), t_load))
     rp_bot = ReferencePoint(bottom, fixed=True)
-    c = BeamContact(friction=0.0, penalty_scale=penalty_scale, damping_ratio=0.3)
+    c = _beam_contact(pairing, friction=0.0, penalty_scale=penalty_scale, damping_ratio=0.3)
     sim = Simulation(system, [rp_bot, rp_top], [c], quasi_static=True, rotary_inertia_scaling=10.0,
                      max_kinetic_ratio=1.0)
     sim.run(1.5 * t_load)

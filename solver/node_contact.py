@@ -1,0 +1,332 @@
+"""Node-to-chain contact: each node against the nearest point of each partner fibre chain.
+
+:class:`NodeChainContact` is a ``ForceProvider`` like :class:`solver.contact.BeamContact` and
+shares its broad phase (the Verlet list of element pairs, partial rebuilds, the affine skin test).
+Its narrow phase evaluates *entries* instead of element pairs: one per node and partner chain
+proposed by the candidate pairs (in a dense yarn about one entry per candidate pair's node,
+against the 9 candidate pairs per element of the pair contact).
+
+Model
+-----
+* Gap of an entry (node ``a``, chain ``B``): distance from the node to the polyline of ``B``
+  minus both contact radii, at the nearest point found by walking along ``B`` from the entry's
+  tracked element (kept across steps and rebuilds). The distance to a polyline is continuous,
+  so the potential ``sum (w kn / 2) min(g, 0)^2`` is continuous and its gradient (the force) is
+  exact: the nearest point's motion does no work. No contact switches on or off at a finite
+  depth where the nearest point passes a node or a kink.
+* Both sides: the nodes of ``A`` against ``B`` and those of ``B`` against ``A``, each with the
+  side weight of :func:`solver.contact.group_side_weights` (1/2 between similar chains; against
+  a much coarser chain the fine side alone) times the node's share of the median element length
+  (half the lengths of its elements over the median length): the same stiffness per unit
+  length as the group pairing, with a fibre end carrying half a node's.
+* Normal penalty and damping, the Coulomb stick spring per entry (carried while the entry
+  stays in the list) and the energy bookkeeping are those of :class:`BeamContact`; the
+  friction acts between the node and the nearest point.
+* Limitation: the nodes sample each fibre at the element length. Where two chains cross at
+  an angle θ between nodes, the contact is found late by up to about
+  ``(r_a + r_b) - sqrt((r_a + r_b)^2 - (L/2)^2 sin^2 θ)``: nothing for the near-parallel
+  fibres of a yarn (0.09 μm at 10° for 5 μm fibres and 15 μm elements), 3.4 μm at 90°. Use
+  elements shorter than the fibre diameter where fibres cross steeply (or the pair contact).
+* Initial overclosures: ``"report"`` and ``"keep"`` as in :class:`BeamContact`; ``"ramp"`` is
+  not offered.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ._kernels import contact as _k
+from ._kernels import contact_node as _kn
+from .contact import SCATTER_PARTS, SCATTER_PARTS_MIN_PAIRS, BeamContact, _input_error, damped_step_factor
+
+__all__ = ["NodeChainContact"]
+
+#: entry arrays carried by a checkpoint (beside the broad phase's pair list)
+_STATE_KEYS = ("e_node", "e_chain", "e_seg", "e_g0", "e_w", "ut", "slip", "off", "e_fn", "e_fd", "e_ft",
+               "e_n", "e_t", "e_live")
+
+
+class NodeChainContact(BeamContact):
+    """Beam-to-beam contact, node against partner chain, with Coulomb friction.
+
+    Parameters
+    ----------
+    As :class:`solver.contact.BeamContact`, except ``pairing`` (fixed: ``"node-chain"``),
+    ``smoothing_m`` (no minimum over pairs to smooth) and ``overclosure="ramp"`` (not offered).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from types import SimpleNamespace
+    >>> x0 = np.array([[0, 0, 0], [1, 0, 0], [0, 0, .9], [1, 0, .9]]) * 1e-5  # parallel, 1 um overlap
+    >>> sys = SimpleNamespace(x0=x0, elements=np.array([[0, 1], [2, 3]]), radius_m=5e-6,
+    ...                       element_fibre=None, material=SimpleNamespace(E1_Pa=7e9))
+    >>> c = NodeChainContact(friction=0.3)
+    >>> c.prepare(sys, np.full(4, 1e-9))
+    >>> c.initial_overclosures["count"]
+    4
+    >>> f = np.zeros((4, 3)); c.add_forces(0.0, 1e-9, x0, np.zeros((4, 3)), f, np.zeros((4, 3)))
+    >>> bool(f[2:, 2].sum() > 0 and np.allclose(f.sum(axis=0), 0))
+    True
+    """
+
+    def __init__(self, friction: float = 0.3, *, overclosure: str = "report", **kw) -> None:
+        if overclosure == "ramp":
+            raise _input_error('overclosure="ramp" is not offered with the node-chain contact; '
+                               'use "keep" (stress-free) or "report", or pairing="groups"')
+        for key in ("pairing", "smoothing_m"):
+            if kw.pop(key, None) not in (None, "node-chain"):
+                raise _input_error(f"NodeChainContact takes no {key}= (it is the node-chain pairing)")
+        super().__init__(friction, overclosure=overclosure, pairing="nodes", **kw)
+        self.pairing = "node-chain"
+
+    # ------------------------------------------------------------------ set-up
+    def _prepare_arrays(self, a: dict) -> None:
+        el = self._el
+        n = a["x0"].shape[0]
+        e = el.shape[0]
+        self._node_chain = np.full(n, -1, np.int64)
+        self._node_chain[el[:, 0]] = self._chain
+        self._node_chain[el[:, 1]] = self._chain
+        self._node_s = np.ascontiguousarray(a["s_node"], np.float64)
+        self._chain_r = np.zeros(self._n_chain)
+        self._chain_r[self._chain] = self._r  # (one contact radius per chain: contact_radius="fibre")
+        if self.contact_radius != "fibre":
+            raise _input_error('the node-chain contact needs contact_radius="fibre" (one radius per chain)')
+        # the element across each end node, in the same chain (-1: a chain end or a branch)
+        nb = np.full((e, 2), -1, np.int64)
+        ent_node = el.ravel()
+        order = np.argsort(ent_node, kind="stable")
+        sn = ent_node[order]
+        first = np.searchsorted(sn, sn, side="left")
+        last = np.searchsorted(sn, sn, side="right")
+        two = (last - first) == 2
+        mate = np.where(np.arange(2 * e) == first, first + 1, first)
+        other = np.full(2 * e, -1, np.int64)
+        other[order[two]] = order[mate[two]] // 2
+        self._nb_el = np.ascontiguousarray(other.reshape(e, 2))
+        # the (at most two) elements of each node, -1 where none
+        self._node_el = np.full((n, 2), -1, np.int64)
+        rank = np.arange(2 * e) - first  # (the stable sort keeps a node's elements ascending)
+        sel = rank < 2
+        self._node_el[sn[sel], rank[sel]] = order[sel] // 2
+        length = a["length"] if a.get("rest_length") is None else a["rest_length"]
+        self._node_len = np.zeros(n)
+        np.add.at(self._node_len, el[:, 0], 0.5 * length)
+        np.add.at(self._node_len, el[:, 1], 0.5 * length)
+        pos = length[length > 0]
+        self._l_med = float(np.median(pos)) if pos.size else 1.0
+        self._rho = np.zeros(self._n_chain)
+        self._n_ent = 0
+        for key in _STATE_KEYS:
+            setattr(self, "_" + key, None)
+
+    def _alloc(self, p: int, history_fill: bool = True) -> None:
+        """Only the broad phase's pair arrays (the entries are allocated by ``_install``)."""
+        self._g_ref = np.zeros(p)
+        self.n_active = 0
+
+    def _install(self, new: np.ndarray, g_ref: np.ndarray, x: np.ndarray) -> None:
+        """Make ``new`` (gaps ``g_ref`` at ``x``) the pair list and rebuild the entries from it,
+        carrying the tracked elements and friction history over."""
+        self._pairs = new
+        self._g_ref = g_ref
+        node, chain, seed, g0 = _kn._build_entries(new, g_ref, self._el, self._chain, self._side_weight,
+                                                   self._node_el)
+        q = node.shape[0]
+        self._flip = 1 - getattr(self, "_flip", 0)
+        h = str(self._flip)
+        ut = self._pooled("ut" + h, (q, 3), np.float64, None)
+        slip = self._pooled("slip" + h, (q,), np.bool_, None)
+        off = self._pooled("off" + h, (q,), np.float64, None)
+        live = self._pooled("e_live", (q,), np.uint8, None)
+        seg = seed
+        if self._e_node is not None:
+            _kn._transfer_entries(self._e_node, self._e_chain, self._e_seg, self._ut, self._slip, self._off,
+                                  node, chain, seg, ut, slip, off, live)
+        else:
+            ut.fill(0.0)
+            slip.fill(False)
+            off.fill(0.0)
+            live.fill(0)
+        self._e_node, self._e_chain, self._e_seg, self._e_g0 = node, chain, seg, g0
+        self._ut, self._slip, self._off, self._e_live = ut, slip, off, live
+        self._e_w = self._side_weight[self._node_chain[node], chain] * (self._node_len[node] / self._l_med)
+        self._e_fn = self._pooled("e_fn", (q,), np.float64, 0.0)
+        self._e_fd = self._pooled("e_fd", (q,), np.float64, 0.0)
+        self._e_ft = self._pooled("e_ft", (q, 3), np.float64, 0.0)
+        self._e_n = self._pooled("e_n", (q, 3), np.float64, 0.0)
+        self._e_t = self._pooled("e_t", (q,), np.float64, 0.0)
+        self._e_gap = self._pooled("e_gap", (q,), np.float64, np.nan)
+        n_parts = SCATTER_PARTS if q >= SCATTER_PARTS_MIN_PAIRS else 1
+        self._scatter_cuts = (np.arange(n_parts + 1, dtype=np.int64) * q) // n_parts
+        self._n_ent = q
+        self._x_ref[:] = x
+        self._set_reference()
+        self._disp_el[:] = 0.0
+        self._node_disp[:] = 0.0
+        self._sigma = 1.0
+        self.n_rebuilds += 1
+
+    def _evaluate(self, x: np.ndarray, v: np.ndarray, kn: float, kt: float, zeta: float, mu_s: float,
+                  mu_k: float, dt: float, parallel: bool) -> tuple[float, float, float]:
+        _kn._chain_rho(self._node_disp, self._node_chain, self._rho)
+        return (_kn._entry_forces_par if parallel else _kn._entry_forces)(
+            x, v, self._el, self._nb_el, self._m, self._node_chain, self._node_s, self._chain_r, self._s_lo,
+            self._s_hi, self.exclusion_radii, self._e_node, self._e_chain, self._e_seg, self._e_g0, self._e_w,
+            self._ut, self._slip, self._off, kn, kt, zeta, mu_s, mu_k, dt,
+            self._e_fn, self._e_fd, self._e_ft, self._e_n, self._e_t, self._e_gap, self._e_live,
+            self._node_disp, self._rho, self._sigma)
+
+    def _initial_overclosures(self, x0: np.ndarray) -> None:
+        x0 = np.ascontiguousarray(x0, np.float64)
+        self._node_disp[:] = 0.0
+        e_unit = self._evaluate(x0, np.zeros_like(x0), 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, False)[0]
+        over = self._e_fn > 0
+        gap = self._e_gap.copy()
+        self._e_fn[:] = 0.0
+        self._e_fd[:] = 0.0
+        self._e_live[:] = 0
+        self.initial_overclosures = {"count": int(over.sum()),
+                                     "max_depth_m": float(-gap[over].min()) if over.any() else 0.0}
+        if over.any():
+            from .contact import logger
+
+            logger.warning("%d initial contact overclosure(s) (node, partner fibre), deepest %.3g m (%s)",
+                           over.sum(), self.initial_overclosures["max_depth_m"],
+                           "kept stress-free" if self.overclosure == "keep" else "pushed apart from t = 0")
+            if self.overclosure == "keep":
+                self._off[over] = gap[over]
+            else:
+                self._e_el = self.stiffness_N_m * e_unit
+
+    # ------------------------------------------------------------------ protocol
+    def _pending_work(self, v: np.ndarray, dt: float) -> tuple[float, float]:
+        return _kn._pending_work_entries(self._el, self._e_node, self._e_seg, v, self._e_fd, self._e_ft,
+                                         self._e_n, self._e_t, dt)
+
+    def add_forces(self, t: float, dt: float, x: np.ndarray, v: np.ndarray, f: np.ndarray,
+                   m: np.ndarray) -> None:
+        """Add contact forces [N] at time ``t`` [s] to ``f`` (N, 3) in place (no nodal moments)."""
+        x = np.ascontiguousarray(x, np.float64)
+        v = np.ascontiguousarray(v, np.float64)
+        t0 = time.perf_counter()
+        e_d, e_f = self._skin_test(x, v, float(dt))
+        t1 = time.perf_counter()
+        e_el, d1, f1 = self._evaluate(x, v, self.stiffness_N_m, self.tangential_stiffness_N_m,
+                                      self.damping_ratio, self.friction_static, self.friction, float(dt),
+                                      self._par)
+        self._e_el = e_el
+        self._e_damp += e_d + d1
+        self._e_fric += e_f + f1
+        out = f if f.dtype == np.float64 and f.flags.c_contiguous else np.zeros(f.shape)
+        bufs = self._pooled("scatter", (self._scatter_cuts.size - 2, out.shape[0], 3), np.float64, None)
+        self.n_active = (_kn._scatter_entries_par if self._par else _kn._scatter_entries)(
+            self._el, self._e_node, self._e_seg, self._e_t, self._e_fn, self._e_n, self._e_ft, self._e_live,
+            self._scatter_cuts, out, bufs)
+        if out is not f:
+            f += out
+        t2 = time.perf_counter()
+        self.search_time_s += t1 - t0
+        self.force_time_s += t2 - t1
+
+    def stable_dt(self) -> float:
+        """Stable step of the penalty springs [s]: that of the group pairing,
+        ``sqrt(m_min / (4 max(k_n, k_t)))`` (the contact's step then does not change with the
+        pairing), or shorter where a node's weight exceeds the group pairing's 1/2 (a fine chain
+        against a coarse one, elements longer than the median)."""
+        k = max(self.stiffness_N_m, self.tangential_stiffness_N_m)
+        if not (self._m_min > 0 and k > 0):
+            return math.inf
+        w_row = self._side_weight.max(axis=1) if self._side_weight.size else np.zeros(0)
+        ok = (self._node_chain >= 0) & (self._m > 0)
+        w_node = w_row[self._node_chain[ok]] * self._node_len[ok] / self._l_med
+        ratio = self._m[ok] / np.maximum(w_node, 1e-300)
+        dt = math.sqrt(self._m_min / (4.0 * k))
+        if ratio.size:
+            dt = min(dt, math.sqrt(float(ratio.min()) / (8.0 * k)))
+        return dt * damped_step_factor(self.damping_ratio)
+
+    def outputs(self) -> dict[str, np.ndarray]:
+        """Contact measures of the last step, as :meth:`BeamContact.outputs`; ``contact_count``
+        and ``sliding_count`` count entries (node, partner chain) in contact."""
+        n = self._m.shape[0]
+        fn = np.zeros(n)
+        ft = np.zeros(n)
+        _kn._entry_magnitudes(self._el, self._e_node, self._e_seg, self._e_t, self._e_fn, self._e_ft, fn, ft)
+        inc = fn > 0
+        nf = int(self._fibre.max()) + 1 if self._fibre.size else 0
+        ok = self._node_fibre >= 0
+        nfib = self._node_fibre[ok]
+        tot_n = np.bincount(nfib, weights=fn[ok], minlength=nf)
+        tot_t = np.bincount(nfib, weights=ft[ok], minlength=nf)
+        cnt = np.bincount(nfib, weights=inc[ok].astype(float), minlength=nf).astype(np.int64)
+        mean_n = np.where(cnt > 0, tot_n / np.maximum(cnt, 1), 0.0)
+        mean_t = np.where(cnt > 0, tot_t / np.maximum(cnt, 1), 0.0)
+        act = self._e_fn > 0
+        return {"normal_force_N": fn, "friction_force_N": ft, "in_contact": inc,
+                "fibre_normal_force_N": tot_n, "fibre_friction_force_N": tot_t,
+                "fibre_nodes_in_contact": cnt, "fibre_mean_normal_force_N": mean_n,
+                "fibre_mean_friction_force_N": mean_t,
+                "contact_count": np.array(int(act.sum())),
+                "sliding_count": np.array(int((act & self._slip).sum())),
+                "nodes_in_contact": np.array(int(inc.sum())),
+                "friction_dissipated_J": np.array(self._e_fric),
+                "contact_damping_J": np.array(self._e_damp)}
+
+    def history_row(self) -> dict[str, float]:
+        """Scalars for a history record, as :meth:`BeamContact.history_row` (counts of entries)."""
+        o = self.outputs()
+        return {"contact_count": float(o["contact_count"]), "sliding_count": float(o["sliding_count"]),
+                "nodes_in_contact": float(o["nodes_in_contact"]), "friction_dissipated_J": float(self._e_fric),
+                "contact_damping_J": float(self._e_damp), "contact_elastic_J": float(self._e_el)}
+
+    def get_state(self) -> dict:
+        """Pair list, entries with their friction history, and energy accumulators."""
+        d = {"pairs": self._pairs.copy(), "x_ref": self._x_ref.copy(), "credit": self._credit.copy(),
+             "e_el": self._e_el, "e_damp": self._e_damp, "e_fric": self._e_fric, "e_off": self._e_off,
+             "n_rebuilds": self.n_rebuilds, "n_partial_rebuilds": self.n_partial_rebuilds,
+             "pairing": "node-chain"}
+        for key in _STATE_KEYS:
+            d[key] = np.array(getattr(self, "_" + key), copy=True)
+        return d
+
+    def set_state(self, d: dict) -> None:
+        """Restore :meth:`get_state` output (after :meth:`prepare` on the same system)."""
+        if not self._prepared:
+            raise _input_error("call prepare() before set_state()")
+        if str(d.get("pairing", "")) != "node-chain":
+            raise _input_error("this state is not from a node-chain contact (pairing changed since the "
+                               "checkpoint?): resume with the scene it was written with")
+        self._pairs = np.ascontiguousarray(d["pairs"], np.int64).reshape(-1, 2)
+        self._x_ref = np.ascontiguousarray(d["x_ref"], np.float64).copy()
+        self._set_reference()
+        self._g_ref = np.zeros(self._pairs.shape[0])
+        _k._pair_gaps(self._x_ref, self._el, self._r, self._pairs, self._g_ref)
+        credit = np.asarray(d["credit"], np.float64)
+        if credit.shape != self._credit.shape:
+            raise _input_error(f"state 'credit' has shape {credit.shape}, expected {self._credit.shape}")
+        self._credit[:] = credit
+        for key in _STATE_KEYS:
+            setattr(self, "_" + key, np.ascontiguousarray(d[key]).copy())
+        self._e_el = float(d["e_el"])
+        self._e_damp = float(d["e_damp"])
+        self._e_fric = float(d["e_fric"])
+        self._e_off = float(d["e_off"])
+        self.n_rebuilds = int(d["n_rebuilds"])
+        self.n_partial_rebuilds = int(d["n_partial_rebuilds"])
+        q = self._e_node.shape[0]
+        n_parts = SCATTER_PARTS if q >= SCATTER_PARTS_MIN_PAIRS else 1
+        self._scatter_cuts = (np.arange(n_parts + 1, dtype=np.int64) * q) // n_parts
+        self._n_ent = q
+        self._node_disp[:] = 0.0
+        self._disp_el[:] = 0.0
+        self._sigma = 1.0
+
+    @property
+    def n_entries(self) -> int:
+        """Number of entries (node, partner chain) of the current list."""
+        return int(self._n_ent)

@@ -1,0 +1,228 @@
+"""The node-to-chain contact (``NodeChainContact``, ``[contact] pairing = "node-chain"``)."""
+
+from __future__ import annotations
+
+import logging
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from ct2fibre._shared.errors import InputError
+from solver import FixedNodes, NodeChainContact, ReferencePoint, Simulation, SmoothRamp
+from solver.scene import scene_from_dict
+from tests.solver.test_contact_energy import kinked_pair
+from tests.solver.test_contact_sim import bundle_bcs, dense_bundle
+
+R = 5e-6
+
+
+def wavy_pair(n=20, sep=9.5e-6):
+    """Two wavy, nearly parallel fibres overlapping along most of their length (2 chains)."""
+    z = np.linspace(0, 3e-4, n + 1)
+    a = np.c_[1e-6 * np.sin(z / 5e-5), 0 * z, z]
+    b = np.c_[sep + 1e-6 * np.cos(z / 4e-5), 1e-6 * np.sin(z / 3e-5), z + 3e-6]
+    el = np.r_[np.c_[np.arange(n), np.arange(1, n + 1)], n + 1 + np.c_[np.arange(n), np.arange(1, n + 1)]]
+    x0 = np.r_[a, b]
+    rest = np.linalg.norm(x0[el[:, 1]] - x0[el[:, 0]], axis=1)
+    return x0, el, rest
+
+
+def polyline_energy(x, el, rest, kn, n_chain_nodes):
+    """Brute force: sum over nodes and the other chain of (w kn / 2) min(d - 2R, 0)^2, w = 1/2 times
+    the node's share of the median element length (both chains alike)."""
+    chain = np.r_[np.zeros(n_chain_nodes, int), np.ones(n_chain_nodes, int)]
+    share = np.zeros(len(x))
+    np.add.at(share, el[:, 0], 0.5 * rest)
+    np.add.at(share, el[:, 1], 0.5 * rest)
+    share /= np.median(rest)
+    e = 0.0
+    for a in range(len(x)):
+        d = np.inf
+        for b0, b1 in el:
+            if chain[b0] == chain[a]:
+                continue
+            u = x[b1] - x[b0]
+            t = np.clip((x[a] - x[b0]) @ u / (u @ u), 0, 1)
+            d = min(d, np.linalg.norm(x[a] - x[b0] - t * u))
+        g = d - 2 * R
+        if g < 0:
+            e += 0.25 * share[a] * kn * g * g
+    return e
+
+
+def make_system(x0, el, rest=None):
+    return SimpleNamespace(x0=x0, elements=el, radius_m=R, element_fibre=None, rest_length_m=rest,
+                           material=SimpleNamespace(E1_Pa=7.02e9))
+
+
+def test_force_is_the_gradient_of_the_node_to_polyline_energy():
+    x0, el, rest = wavy_pair()
+    kn = 1e4
+    c = NodeChainContact(friction=0.0, damping_ratio=0.0, stiffness_N_m=kn)
+    c.prepare(make_system(x0, el, rest), np.full(len(x0), 1e-9))
+    assert c.initial_overclosures["count"] > 10
+    f = np.zeros_like(x0)
+    c.add_forces(0.0, 1e-9, x0, np.zeros_like(x0), f, None)
+    e = c.energies()["contact_elastic_J"]
+    assert e == pytest.approx(polyline_energy(x0, el, rest, kn, 21), rel=1e-12)
+    assert np.abs(f.sum(axis=0)).max() < 1e-12 * np.abs(f).max()  # action = reaction
+    h = 1e-11
+    rng = np.random.default_rng(3)
+    for k in rng.choice(len(x0), 8, replace=False):
+        for d in range(3):
+            xp, xm = x0.copy(), x0.copy()
+            xp[k, d] += h
+            xm[k, d] -= h
+            fd = -(polyline_energy(xp, el, rest, kn, 21) - polyline_energy(xm, el, rest, kn, 21)) / (2 * h)
+            assert fd == pytest.approx(f[k, d], abs=1e-5 * np.abs(f).max())
+
+
+def test_entries_hold_every_node_and_partner_chain_in_contact():
+    x0, el, rest = wavy_pair(sep=8.5e-6)
+    c = NodeChainContact(friction=0.0)
+    c.prepare(make_system(x0, el, rest), np.full(len(x0), 1e-9))
+    keys = list(zip(c._e_node.tolist(), c._e_chain.tolist()))
+    assert keys == sorted(set(keys))  # unique, sorted by node then chain
+    assert all(c._node_chain[a] != b for a, b in keys)  # two fibres: no self entries
+    # every node within contact distance of the other fibre has an entry (all of them here)
+    assert {a for a, _ in keys} == set(range(len(x0)))
+
+
+@pytest.mark.parametrize("mu", [0.0, 0.3])
+def test_kinked_chains_sliding_along_each_other_conserve_energy(mu):
+    """The case the node rules fail (energy error > 0.1): contacts never switch at depth here."""
+    s, n, h = kinked_pair()
+    c = NodeChainContact(friction=mu)
+    rp = ReferencePoint(np.arange(n + 1, 2 * n + 2), displacement=SmoothRamp((1.5 * h, 0, -0.3 * R), 4e-5))
+    sim = Simulation(s, [FixedNodes([0, n]), rp], [c], mass_scaling=30.0, energy_tolerance=1e9)
+    active = []
+    sim.run(4e-5, n_records=40, callback=lambda _: active.append(int(c.outputs()["contact_count"])))
+    e = sim.energies()
+    assert max(active) >= 4 and sum(a > 0 for a in active) >= 30
+    assert e["energy_balance_error"] < 1e-3
+    if mu > 0:
+        assert e["friction_dissipated_J"] > 0.5 * e["external_work_J"]
+
+
+def test_verification_cases_pass_with_the_node_chain_contact():
+    from solver.verify.contact_cases import capstan_case, impact_case, stick_slip_case
+
+    r = impact_case(0.8, pairing="node-chain")
+    assert r["touched"] and r["separated"] and r["error"] < 2e-3  # (measured 4.7e-4; groups 1.6e-3)
+    r = stick_slip_case(0.3, pairing="node-chain")
+    assert abs(r["onset_ratio"] - 1) < 0.05 and r["dissipation_error"] < 0.01  # (1.013, 1.0e-4)
+    assert r["stick_displacement_m"] < r["stick_limit_m"]
+    r = capstan_case(math.pi, 0.3, partner="fibre", pairing="node-chain")
+    assert r["error"] < 0.02 and r["energy_balance_error"] < 1e-4  # (0.21 %, 2.4e-7)
+
+
+def test_strand_shows_the_sampling_limit_of_the_nodes():
+    """Wires whose chords touch the core between nodes (the strand's set-up, nodes aligned along z):
+    the nodes lie outside the core, so the node contact misses most of the line contact and the
+    strand is too soft (documented limitation; the pair contact passes this case)."""
+    from solver.verify.contact_cases import strand_case
+
+    kw = dict(n_lays=1.0, elements_per_lay=24, penalty_scale=10.0, n_transits=30.0)
+    r = strand_case("fixed", pairing="node-chain", **kw)
+    assert r["error_F"] > 0.1  # (measured 0.20; groups 0.034)
+
+
+def test_state_round_trip_reproduces_forces():
+    x0, el, rest = wavy_pair(sep=9.8e-6)
+
+    def x_of_t(t):
+        x = x0.copy()
+        x[21:, 0] -= 0.6e-6 * min(t, 1.0)
+        x[21:, 2] += 4e-6 * max(0.0, t - 1.0)
+        return x
+
+    cs = []
+    for _ in range(2):
+        c = NodeChainContact(friction=0.3)
+        c.prepare(make_system(x0, el, rest), np.full(len(x0), 1e-9))
+        cs.append(c)
+    t = 0.0
+    for k in range(240):
+        t1 = 0.005 * (k + 1)
+        cs[0].add_forces(t1, 0.005, x_of_t(t1), (x_of_t(t1) - x_of_t(t)) / 0.005, np.zeros_like(x0), None)
+        t = t1
+    assert cs[0].outputs()["sliding_count"] > 0  # history to carry
+    cs[1].set_state(cs[0].get_state())
+    fs = []
+    for c in cs:
+        f = np.zeros_like(x0)
+        c.add_forces(1.205, 0.005, x_of_t(1.205), (x_of_t(1.205) - x_of_t(1.2)) / 0.005, f, None)
+        fs.append(f)
+    assert np.array_equal(fs[0], fs[1])
+    assert cs[0].energies() == cs[1].energies()
+    with pytest.raises(InputError, match="node-chain"):
+        from solver import BeamContact
+
+        b = BeamContact()
+        b.prepare(make_system(x0, el, rest), np.full(len(x0), 1e-9))
+        cs[0].set_state(b.get_state())
+
+
+def test_threads_give_the_serial_forces_and_overclosures_kept_put_no_energy_in():
+    s, nn = dense_bundle(compaction=0.95)
+    runs = {}
+    for par in (False, True):
+        c = NodeChainContact(friction=0.3, overclosure="keep", parallel=par, damping_ratio=0.3)
+        sim = Simulation(s, bundle_bcs(7, nn), [c], mass_scaling=1e4)
+        e0 = sim.energies()
+        sim.run(2e-5)
+        runs[par] = (sim.x.copy(), sim.energies(), c)
+    assert c.initial_overclosures["count"] > 10
+    assert e0["initial_J"] < 1e-30 and e0["contact_elastic_J"] < 1e-30  # kept stress-free
+    assert np.array_equal(runs[False][0], runs[True][0])
+    e = runs[False][1]
+    assert e["energy_balance_error"] < 1e-3
+    assert int(runs[False][2].outputs()["contact_count"]) > 0
+
+
+def test_dense_bundle_with_high_friction_stays_clean(caplog):
+    s, nn = dense_bundle()
+    c = NodeChainContact(friction=1.0, overclosure="report")
+    with caplog.at_level(logging.WARNING, logger="solver.contact"):
+        sim = Simulation(s, bundle_bcs(7, nn), [c], mass_scaling=1e4, damping_per_s=2e5)
+    assert "overclosure" in caplog.text
+    sim.run(2e-5, n_records=4)
+    assert np.isfinite(sim.x).all()
+    assert sim.energies()["energy_balance_error"] < 0.05
+    assert sim.dt <= 0.8 * c.stable_dt() * (1 + 1e-9)
+
+
+def test_bad_inputs_name_the_problem():
+    with pytest.raises(InputError, match="ramp"):
+        NodeChainContact(overclosure="ramp", overclosure_ramp_s=1e-5)
+    with pytest.raises(InputError, match="smoothing_m"):
+        NodeChainContact(smoothing_m=1e-8)
+    base = {"name": "x", "geometry": {"helix": {"n_fibres": 3, "length_um": 200}},
+            "load": {"kind": "bundle-tension"}}
+    with pytest.raises(InputError, match=r"\[contact\] overclosure"):
+        scene_from_dict({**base, "contact": {"pairing": "node-chain", "overclosure": "ramp"}})
+    with pytest.raises(InputError, match="smoothing_um"):
+        scene_from_dict({**base, "contact": {"pairing": "node-chain", "smoothing_um": 0.1}})
+    with pytest.raises(InputError, match="node-chain"):  # the allowed values are listed
+        scene_from_dict({**base, "contact": {"pairing": "nodechain"}})
+
+
+def test_bundle_scene_with_node_chain_pairing_matches_groups(tmp_path):
+    from solver.scenes import run_scene
+
+    out = {}
+    for pairing in ("groups", "node-chain"):
+        scene = scene_from_dict({
+            "name": pairing, "geometry": {"fibre_radius_um": 5, "element_length_um": 25,
+                                          "helix": {"n_fibres": 7, "length_um": 600, "twist_turns_per_cm": 34}},
+            "contact": {"friction": 0.3, "penalty_scale": 4.0, "pairing": pairing},
+            "load": {"kind": "bundle-tension", "strain": 0.03, "mass_scaling": 1e5},
+            "output": {"history": ["force", "energy", "contact"], "frames": 0, "records": 6, "renders": False}})
+        res = run_scene(scene, tmp_path / pairing)
+        assert res.status == "complete"
+        out[pairing] = res.summary
+    f_g = out["groups"]["final_force_N"]
+    f_n = out["node-chain"]["final_force_N"]
+    assert f_n == pytest.approx(f_g, rel=0.05)
