@@ -87,6 +87,7 @@ length_um, n_steps, mu, rs, skin, pen = (float(sys.argv[1]), int(sys.argv[2]), s
                                          sys.argv[5], float(sys.argv[6]))
 contact_threads = sys.argv[9]
 max_min = float(sys.argv[10]) if len(sys.argv) > 10 else math.inf  # wall-time cap of the run on to 30 %
+pairing = sys.argv[11] if len(sys.argv) > 11 else "default"
 d = {"name": "bench", "geometry": {"element_length_um": 15,
      "phantom": {"preset": "ring-spun", "seed": 0, "params": {"n_slices": int(round(length_um / 0.81147))}}},
      "load": {"kind": "yarn-tension", "end_rotation": "restricted", "strain": 0.3, "rate_mm_per_min": 100,
@@ -99,6 +100,8 @@ if mu != "none":
         d["contact"]["threads"] = contact_threads
     if skin != "default":
         d["contact"]["skin_um"] = float(skin)
+    if pairing != "default":
+        d["contact"]["pairing"] = pairing
 t0 = time.perf_counter()
 scene = scene_from_dict(d)
 geo = scene_geometry(scene)
@@ -147,7 +150,7 @@ if sys.argv[8] == "full" and c is not None:  # on to 30 %: count and time the re
                 print(f"progress strain {case.strain_of_t(sim.t):.4f} steps {warm + n_steps + k} "
                       f"wall_min {(time.perf_counter() - tw0 + w) / 60:.2f} cpu_min {(time.process_time() - tc0 + wc) / 60:.2f} "
                       f"rebuilds {int(c.n_rebuilds)} partial {int(getattr(c, 'n_partial_rebuilds', 0))} "
-                      f"pairs {c.n_pairs} active {c.n_active} energy_err {eg['energy_balance_error']:.3e} "
+                      f"pairs {c.n_pairs} active {c.n_active} force_N {case.history_row()['force_N']:.3f} energy_err {eg['energy_balance_error']:.3e} "
                       f"dt_safety {sim.dt_safety:.3g} projected_err {sim.projected_energy_balance_error:.3g}",
                       file=sys.stderr, flush=True)
             if time.perf_counter() - tw0 > 60.0 * max_min:
@@ -192,13 +195,13 @@ print(json.dumps({"elements": int(sim.system.n_elements), "fibres": int(geo.n_fi
 
 def measure(length_um: float, steps: int, mu: str, rs: float = 1.0, skin: str = "default", pen: float = 1.0,
             threads: str = "serial", full: bool = False, root: Path = ROOT, contact_threads: str = "default",
-            max_minutes: float = math.inf) -> dict:
+            max_minutes: float = math.inf, pairing: str = "default") -> dict:
     """Build the ring-spun yarn of ``length_um`` and time ``steps`` steps in a child process
     (``full``: then run on to 30 % strain, counting and timing the pair-list rebuilds), with the
     code of ``root``."""
     env = {**os.environ, "PYTHONPATH": str(root)}
     p = subprocess.Popen([sys.executable, "-c", _CHILD, str(length_um), str(steps), mu, str(rs), skin, str(pen),
-                          threads, "full" if full else "window", contact_threads, str(max_minutes)],
+                          threads, "full" if full else "window", contact_threads, str(max_minutes), pairing],
                          cwd=root, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     err = []
     for line in p.stderr:  # the run's progress lines, passed on as they come (stdout: one JSON line at the end)
@@ -243,6 +246,9 @@ def main(argv=None) -> int:
     ap.add_argument("--rebuilds-per-step", type=float, default=None,
                     help="project the rebuilds to 30 %% as this rate × steps (e.g. measured by --full on a shorter "
                          "yarn) instead of 0.335 L / (skin/2)")
+    ap.add_argument("--pairing", default="default",
+                    help="[contact] pairing values to compare, comma-separated: groups (the scenes' default), "
+                         "nodes, node-chain (default: the scene default)")
     ap.add_argument("--code-root", action="append", default=None,
                     help="source tree(s) to benchmark (default this one); several: interleaved, one row each")
     args = ap.parse_args(argv)
@@ -251,20 +257,22 @@ def main(argv=None) -> int:
     rss = _floats(args.rotary_inertia_scaling)
     skins = [s.strip() for s in args.skin_um.split(",")]
     pens = _floats(args.penalty_scale)
+    pairings = [p.strip() for p in args.pairing.split(",")]
     print(f"ring-spun phantom, 15 μm elements, 100 mm/min to 30 %, mass scaling 1e9, μ = {args.mu}, restricted, "
           f"{args.threads} kernels; {args.steps} steps timed after 20 (CPU time of the process, 'us' = μs per step); "
           "projected = steps to 30 % × cost per step + rebuilds")
     head = (f"{'mm':>5} {'fibres':>6} {'elements':>8} {'build_s':>7} {'rot.sc':>6} {'skin':>7} {'pen':>4} {'dt_s':>9} "
             f"{'dt_ax_s':>9} {'dt_beam':>9} {'dt_cont':>9} {'steps30%':>9} {'beams us':>9} {'search us':>9} {'pairs us':>9} {'rest us':>8} "
             f"{'total us':>9} {'rebuild ms':>10} {'rebuilds':>8} {'proj min':>8} {'beams min':>9} {'peak MB':>7} {'E err':>8} {'KE/U':>7} {'wall/cpu':>6} {'wall min':>9}"
-            f" {'rb meas':>7} {'partial':>7} {'rb ms meas':>10} {'full min':>8} {'full wall':>9} {'code':>12}")
+            f" {'rb meas':>7} {'partial':>7} {'rb ms meas':>10} {'full min':>8} {'full wall':>9} {'code':>12} {'pairing':>10}")
     print(head)
     for L in lengths:
         for rs in rss:
             b = measure(L * 1e3, args.steps, "none", rs, threads=args.threads, root=roots[0])
-            for skin, pen, root in [(sk, pe, ro) for sk in skins for pe in pens for ro in roots]:
+            for skin, pen, root, pairing in [(sk, pe, ro, pa) for sk in skins for pe in pens for ro in roots
+                                             for pa in pairings]:
                 c = (measure(L * 1e3, args.steps, args.mu, rs, skin, pen, args.threads, args.full, root,
-                             args.contact_threads, args.max_minutes)
+                             args.contact_threads, args.max_minutes, pairing)
                      if args.mu != "none" else b)
                 n30 = c["t_end_s"] / c["dt_s"]
                 if "full_rebuilds" in c:
@@ -290,7 +298,7 @@ def main(argv=None) -> int:
                          f" {c['full_rebuild_cpu_s'] / max(c['full_rebuilds'], 1) * 1e3:>10.1f}"
                          f" {c['full_cpu_s'] / 60:>8.2f} {c['full_wall_s'] / 60:>9.2f}" if "full_rebuilds" in c
                          else f" {'-':>7} {'-':>7} {'-':>10} {'-':>8} {'-':>9}")
-                      + f" {root.name:>12}"
+                      + f" {root.name:>12} {pairing:>10}"
                       + (f"  (at the end: strain {c['full_strain']:.3f}, energy error {c['full_energy_err']:.2e}, "
                          f"KE/U {c['full_ke_ratio']:.3g}, peak {c['full_rss_MB']:.0f} MB)" if "full_energy_err" in c else "")
                       + (f"  (run to 30 % stopped at strain {c['full_strain']:.3f}, step {c['full_steps']}: "

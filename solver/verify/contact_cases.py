@@ -185,8 +185,8 @@ def _capstan(partner, quick):
     grid = ([(np.pi, 0.3), (4 * np.pi, 0.1)] if quick else
             [(th, mu) for th in (np.pi / 2, np.pi, 2 * np.pi, 4 * np.pi) for mu in (0.1, 0.3, 0.5)])
     out = []
-    # beam-beam contact: both pairings (the scenes use "groups", BeamContact defaults to "nodes")
-    for pairing in (("nodes", "groups") if partner == "fibre" else ("nodes",)):
+    # beam-beam contact: every pairing (the scenes use "groups", BeamContact defaults to "nodes")
+    for pairing in (("nodes", "groups", "node-chain") if partner == "fibre" else ("nodes",)):
         for th, mu in grid:
             t0 = time.perf_counter()
             r = capstan_case(th, mu, partner=partner, pairing=pairing)
@@ -264,12 +264,13 @@ def stick_slip_case(mu: float = 0.3, *, radius_m: float = 5e-6, normal_force_N: 
 
 def _stick_slip(quick):
     out = []
-    for mu in ((0.3,) if quick else (0.1, 0.3, 0.5, 1.0)):
+    for pairing, mu in [(p, mu) for p in ("nodes", "node-chain") for mu in ((0.3,) if quick else (0.1, 0.3, 0.5, 1.0))]:
         t0 = time.perf_counter()
-        r = stick_slip_case(mu)
+        r = stick_slip_case(mu, pairing=pairing)
         err = max(abs(r["onset_ratio"] - 1.0), r["dissipation_error"])
-        out.append(_result("stick-slip", err, 0.05, t0, mu=mu, onset_ratio=r["onset_ratio"],
-                           note=(f"mu={mu:.1f} slip at {r['onset_ratio']:.3f} muN, dissipation/friction work "
+        tag = " node-chain" if pairing == "node-chain" else ""
+        out.append(_result("stick-slip", err, 0.05, t0, mu=mu, onset_ratio=r["onset_ratio"], pairing=pairing,
+                           note=(f"mu={mu:.1f}{tag} slip at {r['onset_ratio']:.3f} muN, dissipation/friction work "
                                  f"err {r['dissipation_error']:.2g}"),
                            stick_displacement_m=r["stick_displacement_m"], stick_limit_m=r["stick_limit_m"],
                            dissipated_J=r["dissipated_J"], friction_work_J=r["friction_work_J"],
@@ -311,12 +312,13 @@ def impact_case(dt_safety: float = 0.8, *, radius_m: float = 5e-6, speed_m_s: fl
 
 def _impact(quick):
     out = []
-    for sf in ((0.8,) if quick else (0.8, 0.4, 0.2, 0.1)):
+    for pairing, sf in [(p, sf) for p in ("nodes", "node-chain") for sf in ((0.8,) if quick else (0.8, 0.4, 0.2, 0.1))]:
         t0 = time.perf_counter()
-        r = impact_case(sf)
+        r = impact_case(sf, pairing=pairing)
         ok = r["touched"] and r["separated"]
+        tag = " node-chain" if pairing == "node-chain" else ""
         out.append(_result("frictionless-impact", r["error"] if ok else float("inf"), 0.01, t0, dt_safety=sf,
-                           note=f"dt_safety={sf} energy drift",
+                           pairing=pairing, note=f"dt_safety={sf}{tag} energy drift",
                            dt_s=r["dt_s"], steps=r["steps"]))
     return out
 
@@ -375,7 +377,7 @@ def costello_strand(R1: float, R2: float, alpha_rad: float, E: float, G_mod: flo
 def strand_case(rotation: str = "fixed", *, wire_radius_m: float = 5e-6, core_ratio: float = 1.2,
                 lay_angle_deg: float = 75.0, n_lays: float = 2.0, elements_per_lay: int = 48,
                 strain: float = 2e-3, penalty_scale: float = 30.0, n_transits: float = 60.0,
-                pairing: str = "nodes") -> dict:
+                pairing: str = "nodes", touch: str | None = None) -> dict:
     """Seven-wire strand (straight core, six helical wires) in tension; axial stiffness and torque.
 
     Ends coupled to reference points: one fixed, the other pulled along the
@@ -384,7 +386,11 @@ def strand_case(rotation: str = "fixed", *, wire_radius_m: float = 5e-6, core_ra
     the beams have no Poisson contraction): ``"fixed"`` — axial force and
     torque per strain; ``"free"`` — axial force and end rotation per strain.
     Frictionless contact between wires and core (penalty x ``penalty_scale``
-    keeps the radial contact compliance small).
+    keeps the radial contact compliance small). ``pairing``: the beam-beam contact; ``touch``:
+    where the wires touch the core at the start, ``"chords"`` (chord middles; the default of the
+    pair contact, which looks there) or ``"nodes"`` (the default of ``"node-chain"``, which looks
+    at the nodes: with chord middles touching, its nodes start a sagitta, ``r (1 / cos(Δφ/2) - 1)``,
+    off the core and the strand is too soft, 20 % at 24 elements per lay).
     """
     from solver import BeamSystem, Material, ReferencePoint, Simulation, SmoothRamp
 
@@ -396,7 +402,14 @@ def strand_case(rotation: str = "fixed", *, wire_radius_m: float = 5e-6, core_ra
     length = n_lays * lay
     n_el = int(round(n_lays * elements_per_lay))
     dphi = 2 * math.pi * n_lays / n_el
-    r_nodes = r / math.cos(0.5 * dphi) * (1 + 1e-6)  # chord middles touch the core
+    # the wires touch the core where the contact looks (``touch``, default by pairing): at the chord
+    # middles for the pair contact, at the nodes for the node-chain contact
+    touch = touch or ("nodes" if pairing == "node-chain" else "chords")
+    if touch not in ("nodes", "chords"):
+        from ct2fibre._shared.errors import InputError
+
+        raise InputError(f"touch must be 'nodes' or 'chords', got {touch!r}")
+    r_nodes = r * (1 + 1e-6) / (1.0 if touch == "nodes" else math.cos(0.5 * dphi))
     z = np.linspace(0.0, length, n_el + 1)
     nodes = [np.c_[np.zeros(n_el + 1), np.zeros(n_el + 1), z]]
     for k in range(6):
@@ -437,20 +450,25 @@ def strand_case(rotation: str = "fixed", *, wire_radius_m: float = 5e-6, core_ra
 
 
 def _strand(rotation, quick):
-    t0 = time.perf_counter()
     kw = (dict(n_lays=1.0, elements_per_lay=24, penalty_scale=10.0, n_transits=30.0 if rotation == "fixed" else 120.0)
           if quick else {})
-    r = strand_case(rotation, **kw)
-    err = max(r["error_F"], r["error_2"])
     second = "torque" if rotation == "fixed" else "end rotation"
-    return [_result(f"strand-{rotation}", err, 0.10 if quick else 0.05, t0, quick=quick,
-                    note=f"axial stiffness err {r['error_F']:.2g}, {second} err {r['error_2']:.2g} (Costello)",
-                    n_elements=7 * (24 if quick else int(round(2 * 48))), error_axial_stiffness=r["error_F"],
-                    **{f"error_{second.replace(' ', '_')}": r["error_2"]},
-                    F_per_strain_N=r["F_per_strain_N"], costello_F_per_strain_N=r["ref"]["F_per_strain_N"],
-                    M_per_strain_Nm=r["M_per_strain_Nm"], costello_M_per_strain_Nm=r["ref"]["M_per_strain_Nm"],
-                    twist_per_strain_rad_m=r["twist_per_strain_rad_m"],
-                    costello_twist_per_strain_rad_m=r["ref"]["twist_per_strain_rad_m"], steps=r["steps"])]
+    out = []
+    for pairing in ("nodes", "node-chain"):
+        t0 = time.perf_counter()
+        r = strand_case(rotation, pairing=pairing, **kw)
+        err = max(r["error_F"], r["error_2"])
+        tag = "node-chain: " if pairing == "node-chain" else ""
+        out.append(_result(
+            f"strand-{rotation}", err, 0.10 if quick else 0.05, t0, quick=quick, pairing=pairing,
+            note=f"{tag}axial stiffness err {r['error_F']:.2g}, {second} err {r['error_2']:.2g} (Costello)",
+            n_elements=7 * (24 if quick else int(round(2 * 48))), error_axial_stiffness=r["error_F"],
+            **{f"error_{second.replace(' ', '_')}": r["error_2"]},
+            F_per_strain_N=r["F_per_strain_N"], costello_F_per_strain_N=r["ref"]["F_per_strain_N"],
+            M_per_strain_Nm=r["M_per_strain_Nm"], costello_M_per_strain_Nm=r["ref"]["M_per_strain_Nm"],
+            twist_per_strain_rad_m=r["twist_per_strain_rad_m"],
+            costello_twist_per_strain_rad_m=r["ref"]["twist_per_strain_rad_m"], steps=r["steps"]))
+    return out
 
 
 def _hex_points(n: int, spacing: float) -> np.ndarray:

@@ -118,15 +118,17 @@ def test_verification_cases_pass_with_the_node_chain_contact():
     assert r["error"] < 0.02 and r["energy_balance_error"] < 1e-4  # (0.21 %, 2.4e-7)
 
 
-def test_strand_shows_the_sampling_limit_of_the_nodes():
-    """Wires whose chords touch the core between nodes (the strand's set-up, nodes aligned along z):
-    the nodes lie outside the core, so the node contact misses most of the line contact and the
-    strand is too soft (documented limitation; the pair contact passes this case)."""
+def test_strand_passes_with_the_nodes_touching_and_shows_the_sampling_limit_with_chords():
+    """Wires touching the core at their nodes: the node contact matches Costello. With the pair
+    contact's set-up (chord middles touching, nodes a sagitta off the core) it misses most of the
+    line contact and the strand is too soft (the documented sampling limit)."""
     from solver.verify.contact_cases import strand_case
 
     kw = dict(n_lays=1.0, elements_per_lay=24, penalty_scale=10.0, n_transits=30.0)
     r = strand_case("fixed", pairing="node-chain", **kw)
-    assert r["error_F"] > 0.1  # (measured 0.20; groups 0.034)
+    assert r["error_F"] < 0.05 and r["error_2"] < 0.1  # (measured 1.2 %, 2.4 %; groups 3.4 %, 8.8 %)
+    r = strand_case("fixed", pairing="node-chain", touch="chords", **kw)
+    assert r["error_F"] > 0.1  # (measured 0.20)
 
 
 def test_state_round_trip_reproduces_forces():
