@@ -19,6 +19,8 @@ Model
   a much coarser chain the fine side alone) times the node's share of the median element length
   (half the lengths of its elements over the median length): the same stiffness per unit
   length as the group pairing, with a fibre end carrying half a node's.
+* Step: each node's own, ``sqrt(m / (8 w k))`` (:meth:`NodeChainContact.stable_dt`): a fibre
+  end (half the stiffness, half the mass) does not shorten it.
 * Normal penalty and damping, the Coulomb stick spring per entry (carried while the entry
   stays in the list) and the energy bookkeeping are those of :class:`BeamContact`; the
   friction acts between the node and the nearest point.
@@ -234,21 +236,28 @@ class NodeChainContact(BeamContact):
         self.force_time_s += t2 - t1
 
     def stable_dt(self) -> float:
-        """Stable step of the penalty springs [s]: that of the group pairing,
-        ``sqrt(m_min / (4 max(k_n, k_t)))`` (the contact's step then does not change with the
-        pairing), or shorter where a node's weight exceeds the group pairing's 1/2 (a fine chain
-        against a coarse one, elements longer than the median)."""
+        """Stable step of the penalty springs [s]: ``sqrt(min over nodes of m / (8 w max(k_n, k_t)))``,
+        ``w`` the node's largest entry weight (1/2 times its share of the median element length
+        between similar chains).
+
+        For a node of weight 1/2 that is the group pairing's ``sqrt(m / (4 k))`` with the node's own
+        mass. A fibre end carries half a node's stiffness with half its mass, so it does not set a
+        shorter step, where the group pairing's step is set by the lightest node, a fibre end of the
+        thinnest fibre: 1.41x longer on the ring-spun yarn (1 mm: 1.43e-4 against 1.01e-4 s), the
+        same forces within 0.4 % at 10 and 20 % strain, energy error 2.1e-6 at 30 %
+        (docs/solver.md, "Contact: node against partner chain").
+        """
         k = max(self.stiffness_N_m, self.tangential_stiffness_N_m)
-        if not (self._m_min > 0 and k > 0):
-            return math.inf
-        w_row = self._side_weight.max(axis=1) if self._side_weight.size else np.zeros(0)
         ok = (self._node_chain >= 0) & (self._m > 0)
+        if not (k > 0 and ok.any()):
+            return math.inf
+        w_row = self._side_weight.max(axis=1)
         w_node = w_row[self._node_chain[ok]] * self._node_len[ok] / self._l_med
-        ratio = self._m[ok] / np.maximum(w_node, 1e-300)
-        dt = math.sqrt(self._m_min / (4.0 * k))
-        if ratio.size:
-            dt = min(dt, math.sqrt(float(ratio.min()) / (8.0 * k)))
-        return dt * damped_step_factor(self.damping_ratio)
+        live = w_node > 0
+        if not live.any():
+            return math.inf
+        m_over_w = float((self._m[ok][live] / w_node[live]).min())
+        return math.sqrt(m_over_w / (8.0 * k)) * damped_step_factor(self.damping_ratio)
 
     def outputs(self) -> dict[str, np.ndarray]:
         """Contact measures of the last step, as :meth:`BeamContact.outputs`; ``contact_count``

@@ -89,6 +89,30 @@ def _coulomb(ux, uy, uz, vtx, vty, vtz, kt, ct, cap):
     return ftx, fty, ftz, ux, uy, uz, False
 
 
+@njit(cache=True, inline="always")
+def _stick_spring_step(ux, uy, uz, nx, ny, nz, vtx, vty, vtz, kt, zeta, meff, cap, friction, dt):
+    """One step of a contact's stick spring u under tangential velocity vt (normal n), capped at
+    the Coulomb limit ``cap`` (shared by the pair and the node-chain contact).
+
+    Returns the friction force, the spring after the step, whether it slips, the friction work
+    of the step's first half minus the change of stored spring energy [J] (the second half is
+    booked at the next step, see ``_pair_forces``), and the spring energy now [J]. Without
+    ``friction`` everything is 0 (no spring).
+    """
+    ux, uy, uz, new2 = _tangent_spring(ux, uy, uz, nx, ny, nz)
+    if not friction:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, 0.0, 0.0
+    e_t_old = 0.5 * kt * new2
+    ux += vtx * dt
+    uy += vty * dt
+    uz += vtz * dt
+    ct = 2.0 * zeta * np.sqrt(kt * meff)
+    ftx, fty, ftz, ux, uy, uz, sl = _coulomb(ux, uy, uz, vtx, vty, vtz, kt, ct, cap)
+    e_t_new = 0.5 * kt * (ux * ux + uy * uy + uz * uz)
+    qf = -0.5 * (ftx * vtx + fty * vty + ftz * vtz) * dt - (e_t_new - e_t_old)
+    return ftx, fty, ftz, ux, uy, uz, sl, qf, e_t_new
+
+
 _SNAP = 1e-9  # closest-point parameters this close to an end count as clamped to it
 _KINK_ZONE = 0.25  # neighbouring minima with feet this close (parameter) to their shared node merge
 
@@ -993,30 +1017,11 @@ def _pair_forces(
             vtx = vx - vn * nx
             vty = vy - vn * ny
             vtz = vz - vn * nz
-            ux = ut[k, 0]
-            uy = ut[k, 1]
-            uz = ut[k, 2]
-            ux, uy, uz, new2 = _tangent_spring(ux, uy, uz, nx, ny, nz)
-            e_t_old = 0.5 * kt * new2
-            ux += vtx * dt
-            uy += vty * dt
-            uz += vtz * dt
-            if mu_s > 0.0 or mu_k > 0.0:
-                ct = 2.0 * zeta * np.sqrt(kt * meff)
-                ftx, fty, ftz, ux, uy, uz, slip[k] = _coulomb(
-                    ux, uy, uz, vtx, vty, vtz, kt, ct, (mu_k if slip[k] else mu_s) * fn)
-                e_t_new = 0.5 * kt * (ux * ux + uy * uy + uz * uz)
-                # work done against friction (first half, see Returns) minus the change of stored
-                # spring energy
-                qf = -0.5 * (ftx * vtx + fty * vty + ftz * vtz) * dt - (e_t_new - e_t_old)
-                qe += e_t_new
-            else:
-                ftx = 0.0
-                fty = 0.0
-                ftz = 0.0
-                ux = 0.0
-                uy = 0.0
-                uz = 0.0
+            ftx, fty, ftz, ux, uy, uz, sl, qf, e_t_new = _stick_spring_step(
+                ut[k, 0], ut[k, 1], ut[k, 2], nx, ny, nz, vtx, vty, vtz, kt, zeta, meff,
+                (mu_k if slip[k] else mu_s) * fn, mu_s > 0.0 or mu_k > 0.0, dt)
+            slip[k] = sl
+            qe += e_t_new
             ut[k, 0] = ux
             ut[k, 1] = uy
             ut[k, 2] = uz

@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit, prange  # noqa: F401  (prange: serial range in the serial kernels)
 
 from ._twin import parallel_twin
-from .contact import _LB_TOL, _LIVE, _coulomb, _tangent_spring
+from .contact import _LB_TOL, _LIVE, _stick_spring_step
 
 #: steps of the walk along the partner chain per entry and call (the nearest point moves by far
 #: less than an element per step; a walk cut short goes on from there at the next step)
@@ -344,26 +344,12 @@ def _entry_forces(x, v, elements, nb_el, node_mass, node_chain, node_s, chain_r,
                 vtx = vx - vn * nx
                 vty = vy - vn * ny
                 vtz = vz - vn * nz
-                ux, uy, uz, new2 = _tangent_spring(ut[q, 0], ut[q, 1], ut[q, 2], nx, ny, nz)
-                e_t_old = 0.5 * ktw * new2
-                ux += vtx * dt
-                uy += vty * dt
-                uz += vtz * dt
-                if (mu_s > 0.0 or mu_k > 0.0) and ktw > 0.0:
-                    ct = 2.0 * zeta * np.sqrt(ktw * meff)
-                    ftx, fty, ftz, ux, uy, uz, sl = _coulomb(
-                        ux, uy, uz, vtx, vty, vtz, ktw, ct, (mu_k if slip[q] else mu_s) * fn)
-                    slip[q] = sl
-                    e_t_new = 0.5 * ktw * (ux * ux + uy * uy + uz * uz)
-                    qf += -0.5 * (ftx * vtx + fty * vty + ftz * vtz) * dt - (e_t_new - e_t_old)
-                    qe += e_t_new
-                else:
-                    ftx = 0.0
-                    fty = 0.0
-                    ftz = 0.0
-                    ux = 0.0
-                    uy = 0.0
-                    uz = 0.0
+                ftx, fty, ftz, ux, uy, uz, sl, qf1, e_t_new = _stick_spring_step(
+                    ut[q, 0], ut[q, 1], ut[q, 2], nx, ny, nz, vtx, vty, vtz, ktw, zeta, meff,
+                    (mu_k if slip[q] else mu_s) * fn, mu_s > 0.0 or mu_k > 0.0, dt)
+                slip[q] = sl
+                qf += qf1
+                qe += e_t_new
                 ut[q, 0] = ux
                 ut[q, 1] = uy
                 ut[q, 2] = uz

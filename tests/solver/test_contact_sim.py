@@ -25,13 +25,16 @@ def test_verification_case_quick(name):
     if name.startswith("capstan"):
         # the load phase slides backwards: T_A / T_B = exp(mu theta) as well (looser: dynamic)
         assert all(r["backward_error"] < 0.05 for r in rows)
-    if name == "capstan-fibre":  # both pairings, energy balance closed
-        assert sorted({r["pairing"] for r in rows}) == ["groups", "nodes"]
+    if name == "capstan-fibre":  # every pairing, energy balance closed
+        assert sorted({r["pairing"] for r in rows}) == ["groups", "node-chain", "nodes"]
         assert all(r["energy_balance_error"] < 1e-6 for r in rows)
     if name == "stick-slip":
-        r = rows[0]
-        assert r["stick_displacement_m"] < r["stick_limit_m"]  # elastic stick below mu N
-        assert r["dissipation_error"] < 0.01  # dissipation = friction work
+        assert {r["pairing"] for r in rows} == {"nodes", "node-chain"}
+        for r in rows:
+            assert r["stick_displacement_m"] < r["stick_limit_m"]  # elastic stick below mu N
+            assert r["dissipation_error"] < 0.01  # dissipation = friction work
+    if name in ("frictionless-impact", "strand-fixed", "strand-free"):
+        assert {r["pairing"] for r in rows} == {"nodes", "node-chain"}
 
 
 def crossing(n=10, L=150e-6, z=2.2 * R):
