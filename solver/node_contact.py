@@ -244,7 +244,7 @@ class NodeChainContact(BeamContact):
         mass. A fibre end carries half a node's stiffness with half its mass, so it does not set a
         shorter step, where the group pairing's step is set by the lightest node, a fibre end of the
         thinnest fibre: 1.41x longer on the ring-spun yarn (1 mm: 1.43e-4 against 1.01e-4 s), the
-        same forces within 0.4 % at 10 and 20 % strain, energy error 2.1e-6 at 30 %
+        same forces within 0.4 % at 10, 20 and 30 % strain at 20 mm/min, energy error 2.1e-6 at 30 %
         (docs/solver.md, "Contact: node against partner chain").
         """
         k = max(self.stiffness_N_m, self.tangential_stiffness_N_m)
