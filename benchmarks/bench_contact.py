@@ -252,7 +252,7 @@ d = {"name": "bench", "geometry": {"element_length_um": 15,
      "load": {"kind": "yarn-tension", "end_rotation": "restricted", "strain": 0.3, "rate_mm_per_min": 100,
               "mass_scaling": 1e9},
      "output": {"history": ["force", "energy"], "frames": 0, "records": 100, "renders": False},
-     "solver": {"threads": "serial", "check_every": 50}, "contact": {"friction": 0.3}}
+     "solver": {"threads": "serial", "check_every": 50}, "contact": {"friction": 0.3, "pairing": "groups"}}
 scene = scene_from_dict(d)
 sim = build_tension(scene, scene_geometry(scene)).sim
 sim.step(n_steps)

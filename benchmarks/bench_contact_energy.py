@@ -21,33 +21,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "solver"))
 
 from solver import SolverInstability  # noqa: E402
-from solver.contact import BeamContact  # noqa: E402
 from test_contact_energy import drag_over_nodes, slide_kinked  # noqa: E402
 
 
 def scene_row(path: str, pairing: str) -> tuple:
     from solver.scene import load_scene
     from solver.scenes import builder
-    import solver.scenes._common as common
 
-    scene = load_scene(path)
-    real = common.contact_providers
-
-    def providers(sc, t_end_s=1.0):
-        out = real(sc, t_end_s)
-        for p in out:
-            if isinstance(p, BeamContact):
-                p.pairing, p._groups = pairing, pairing == "groups"
-        return out
-
-    common.contact_providers = providers
-    try:
-        import solver.scenes.yarn_tension as yt
-        yt.contact_providers = providers
-        case = builder(scene.load.kind)(scene)
-    finally:
-        common.contact_providers = real
-        yt.contact_providers = real
+    scene = load_scene(path).with_overrides({"contact.pairing": pairing})
+    case = builder(scene.load.kind)(scene)
     sim = case.sim
     t0 = time.perf_counter()
     status = "complete"

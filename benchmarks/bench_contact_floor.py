@@ -169,7 +169,7 @@ def _node_contacts(c, n_nodes: int):
 
 
 def _case(mm: float, contact: bool):
-    return ring_spun_case(mm, contact={"friction": 0.3, "threads": "serial"} if contact else None,
+    return ring_spun_case(mm, contact={"friction": 0.3, "threads": "serial", "pairing": "groups"} if contact else None,
                           solver={"threads": "serial"})
 
 

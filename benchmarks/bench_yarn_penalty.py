@@ -1,8 +1,8 @@
 """Benchmark: yarn force and penetration against run time over the contact penalty (``penalty_scale``).
 
-The penalty stiffness sets the contact's stable step: with the group pairing (the scenes' default)
-``penalty_scale = 1`` gives a step about 0.6 of the beams' (the 15 mm study run: 1.02e-4 against
-1.55e-4 s), so a softer penalty means fewer steps, and deeper penetration. This runs the
+The penalty stiffness sets the contact's stable step: with the group pairing (pinned here; the
+tension scenes' default is now the node-chain contact) ``penalty_scale = 1`` gives a step about
+0.6 of the beams' (the 15 mm study run: 1.02e-4 against 1.55e-4 s), so a softer penalty means fewer steps, and deeper penetration. This runs the
 ``ring-spun`` yarn (15 μm elements, μ 0.3, restricted ends, mass scaling 1e9, the scenes' contact
 damping 0.3) to 30 % strain at one rate for each ``penalty_scale`` and prints per run the stable
 step, the steps, the CPU time, the force at 10, 20 and 30 % strain and its difference from the
@@ -37,7 +37,7 @@ MARKS = (0.1, 0.2, 0.3)
 
 def run(mm: float, rate: float, penalty_scale: float) -> dict:
     """One run to 30 % strain; returns the forces at ``MARKS``, the penetration at 30 % and the costs."""
-    case = ring_spun_case(mm, rate, contact={"friction": 0.3, "penalty_scale": penalty_scale},
+    case = ring_spun_case(mm, rate, contact={"friction": 0.3, "penalty_scale": penalty_scale, "pairing": "groups"},
                           solver={"threads": "serial", "energy_tolerance": 0.5})
     sim = case.sim
     contact = next(p for p in sim.providers if isinstance(p, BeamContact))

@@ -247,8 +247,8 @@ def main(argv=None) -> int:
                     help="project the rebuilds to 30 %% as this rate × steps (e.g. measured by --full on a shorter "
                          "yarn) instead of 0.335 L / (skin/2)")
     ap.add_argument("--pairing", default="default",
-                    help="[contact] pairing values to compare, comma-separated: groups (the scenes' default), "
-                         "nodes, node-chain (default: the scene default)")
+                    help="[contact] pairing values to compare, comma-separated: groups, nodes, "
+                         "node-chain (default: the scene default, \"auto\": node-chain)")
     ap.add_argument("--code-root", action="append", default=None,
                     help="source tree(s) to benchmark (default this one); several: interleaved, one row each")
     args = ap.parse_args(argv)

@@ -746,12 +746,16 @@ class BeamContact:
                 "w_prev": self._w_prev, "n_rebuilds": self.n_rebuilds,
                 "p_fd": self._p_fd.copy(), "p_ft": self._p_ft.copy(), "p_n": self._p_n.copy(),
                 "p_s": self._p_s.copy(), "p_t": self._p_t.copy(), "credit": self._credit.copy(),
-                "n_partial_rebuilds": self.n_partial_rebuilds}
+                "n_partial_rebuilds": self.n_partial_rebuilds, "pairing": self.pairing}
 
     def set_state(self, d: dict) -> None:
         """Restore :meth:`get_state` output (after :meth:`prepare` on the same system)."""
         if not self._prepared:
             raise _input_error("call prepare() before set_state()")
+        was = str(d.get("pairing", self.pairing))  # (states before 2026-12-22 do not say)
+        if was != self.pairing:
+            raise _input_error(f'this state is from a pairing = "{was}" contact, not "{self.pairing}": set '
+                               f'[contact] pairing = "{was}" in the scene to resume it')
         pairs = np.ascontiguousarray(d["pairs"], np.int64).reshape(-1, 2)
         self._pairs = pairs
         self._alloc(pairs.shape[0])

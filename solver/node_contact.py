@@ -99,7 +99,6 @@ class NodeChainContact(BeamContact):
         if self.contact_radius != "fibre":
             raise _input_error('the node-chain contact needs contact_radius="fibre" (one radius per chain)')
         # the element across each end node, in the same chain (-1: a chain end or a branch)
-        nb = np.full((e, 2), -1, np.int64)
         ent_node = el.ravel()
         order = np.argsort(ent_node, kind="stable")
         sn = ent_node[order]
@@ -307,9 +306,11 @@ class NodeChainContact(BeamContact):
         """Restore :meth:`get_state` output (after :meth:`prepare` on the same system)."""
         if not self._prepared:
             raise _input_error("call prepare() before set_state()")
-        if str(d.get("pairing", "")) != "node-chain":
-            raise _input_error("this state is not from a node-chain contact (pairing changed since the "
-                               "checkpoint?): resume with the scene it was written with")
+        was = str(d.get("pairing", "groups"))  # (a segment-pair state before 2026-12-22 does not say)
+        if was != "node-chain":
+            raise _input_error(f'this state is from a pairing = "{was}" contact, not "node-chain": set [contact] '
+                               f'pairing = "{was}" in the scene to resume it (pairing = "auto", the default, '
+                               'ran "groups" before 2026-12-22)')
         self._pairs = np.ascontiguousarray(d["pairs"], np.int64).reshape(-1, 2)
         self._x_ref = np.ascontiguousarray(d["x_ref"], np.float64).copy()
         self._set_reference()

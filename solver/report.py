@@ -310,6 +310,8 @@ def write_report(
         lines.append("| section | settings |\n| --- | --- |")
         for sec, body in scene.to_dict().items():
             if isinstance(body, dict):
+                if sec == "contact" and body.get("pairing") == "auto":  # what "auto" ran
+                    body = {**body, "pairing": f"auto ({scene.contact.pairing_for(scene.load.kind)})"}
                 flat = ", ".join(f"{k} = {v}" for k, v in body.items() if not isinstance(v, dict))
                 subs = "; ".join(f"[{sec}.{k}] " + ", ".join(f"{a} = {b}" for a, b in v.items())
                                  for k, v in body.items() if isinstance(v, dict))

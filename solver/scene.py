@@ -57,6 +57,7 @@ __all__ = [
     "scene_from_dict",
     "scene_to_toml",
     "LOAD_KINDS",
+    "NODE_CHAIN_LOADS",
     "HISTORY_OUTPUTS",
     "FIBRE_OUTPUTS",
 ]
@@ -69,6 +70,10 @@ HISTORY_OUTPUTS = ("force", "energy", "moment", "diameter", "contact")
 FIBRE_OUTPUTS = ("max_principal_stress", "friction", "normal_force", "migration")
 END_ROTATIONS = ("restricted", "free")
 MATERIAL_NAMES = ("PET", "carbon")
+
+#: Load kinds whose ``[contact] pairing = "auto"`` runs the node-chain contact
+#: (:meth:`ContactConfig.pairing_for`).
+NODE_CHAIN_LOADS = ("yarn-tension", "friction-study", "bundle-tension")
 
 
 # --------------------------------------------------------------------------- checks
@@ -353,12 +358,17 @@ class ContactConfig:
         listed, and the list is rebuilt once the motion since the last build could close the
         skin (a bound on the relative motion, see :class:`solver.BeamContact`). Default (none):
         the mean fibre radius. Larger: fewer rebuilds, more listed pairs.
-    pairing : {"groups", "nodes", "node-chain"}
-        How segment pairs become contacts (:class:`solver.BeamContact`): ``"groups"`` (default,
-        a continuous contact potential for kinked tracked fibres) or ``"nodes"`` (node rules);
-        ``"node-chain"``: each node against the nearest point of each partner fibre
-        (:class:`solver.NodeChainContact`; one evaluation per node and partner instead of per
-        segment pair; not with ``overclosure = "ramp"``).
+    pairing : {"auto", "groups", "nodes", "node-chain"}
+        How fibres meet (:meth:`pairing_for`). ``"node-chain"``: each node against the nearest
+        point of each partner fibre (:class:`solver.NodeChainContact`; one evaluation per node
+        and partner instead of per segment pair, and each node's own stable step; not with
+        ``overclosure = "ramp"``); ``"groups"``: segment pairs with a soft minimum per element
+        and partner fibre (:class:`solver.BeamContact`, a continuous contact potential for
+        kinked tracked fibres, which finds crossings at any angle); ``"nodes"``: segment pairs
+        with node rules. ``"auto"`` (default): ``"node-chain"`` for the tension loads (fibres
+        within a few degrees of their neighbours), else ``"groups"``. 1 mm ring-spun yarn,
+        20 mm/min to 30 %: forces within 0.4 % of the group pairing's at 10, 20 and 30 %, 1.85x
+        less CPU time (docs/solver.md, "Contact: node against partner chain").
     smoothing_um : float, optional
         With ``"groups"``: width (μm) of the soft minimum over the segment pairs of one element
         and one partner fibre, which shares a line contact smoothly among its near-equal pairs
@@ -390,7 +400,7 @@ class ContactConfig:
     penalty_scale: float = 1.0
     overclosure: str = "keep"
     skin_um: float | None = None
-    pairing: str = "groups"
+    pairing: str = "auto"
     smoothing_um: float | None = None
     threads: str = "auto"
     damping_ratio: float = 0.3
@@ -402,7 +412,7 @@ class ContactConfig:
         _num("contact", "friction", self.friction, lo=0, hi=2)
         _num("contact", "penalty_scale", self.penalty_scale, lo=0, lo_open=True)
         _choice("contact", "overclosure", self.overclosure, ("keep", "report", "ramp"))
-        _choice("contact", "pairing", self.pairing, ("groups", "nodes", "node-chain"))
+        _choice("contact", "pairing", self.pairing, ("auto", "groups", "nodes", "node-chain"))
         _choice("contact", "threads", self.threads, ("auto", "serial", "rebuild", "parallel"))
         if self.pairing == "node-chain" and self.overclosure == "ramp":
             raise InputError(f'{_where("contact", "overclosure")} = "ramp" is not offered with pairing = '
@@ -410,6 +420,18 @@ class ContactConfig:
         if self.pairing == "node-chain" and self.smoothing_um is not None:
             raise InputError(f'{_where("contact", "smoothing_um")} applies to pairing = "groups" only '
                              '(the node-chain contact has no minimum over pairs to smooth); remove it')
+
+    def pairing_for(self, load_kind: str) -> str:
+        """The pairing a scene of ``[load] kind`` = ``load_kind`` runs: :attr:`pairing`, or for
+        ``"auto"`` ``"node-chain"`` with the tension loads (:data:`NODE_CHAIN_LOADS`: fibres
+        nearly parallel to their neighbours, where the nodes find every contact in time) unless
+        ``overclosure = "ramp"`` or ``smoothing_um`` asks for the group pairing, else
+        ``"groups"`` (the shear volume's fibres cross at any angle)."""
+        if self.pairing != "auto":
+            return self.pairing
+        if load_kind in NODE_CHAIN_LOADS and self.overclosure != "ramp" and self.smoothing_um is None:
+            return "node-chain"
+        return "groups"
 
 
 @dataclass(frozen=True)

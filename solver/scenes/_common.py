@@ -63,10 +63,9 @@ def contact_providers(scene: Scene, t_end_s: float = 1.0) -> list:
     from ..contact import BeamContact
 
     c = scene.contact
-    # default "groups": a continuous contact potential, so the energy balance closes for kinked,
-    # nearly parallel tracked fibres (the node rules switch contacts at depth there)
+    pairing = c.pairing_for(scene.load.kind)
     kw = {"friction": c.friction, "penalty_scale": c.penalty_scale, "overclosure": c.overclosure,
-          "pairing": c.pairing, "damping_ratio": c.damping_ratio}
+          "pairing": pairing, "damping_ratio": c.damping_ratio}
     if c.threads != "auto":  # (auto: BeamContact's default, threads for large models)
         kw["parallel"] = c.threads == "parallel"
         kw["parallel_rebuild"] = c.threads in ("rebuild", "parallel")
@@ -76,7 +75,7 @@ def contact_providers(scene: Scene, t_end_s: float = 1.0) -> list:
         kw["smoothing_m"] = c.smoothing_um * 1e-6
     if c.overclosure == "ramp":
         kw["overclosure_ramp_s"] = 0.05 * t_end_s
-    if c.pairing == "node-chain":
+    if pairing == "node-chain":
         from ..node_contact import NodeChainContact
 
         kw.pop("pairing")

@@ -165,6 +165,8 @@ def test_state_round_trip_reproduces_forces():
         b = BeamContact()
         b.prepare(make_system(x0, el, rest), np.full(len(x0), 1e-9))
         cs[0].set_state(b.get_state())
+    with pytest.raises(InputError, match='pairing = "node-chain" in the scene'):  # and the other way
+        b.set_state(cs[0].get_state())
 
 
 def test_threads_give_the_serial_forces_and_overclosures_kept_put_no_energy_in():

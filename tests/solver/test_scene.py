@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from ct2fibre._shared.errors import InputError
-from solver.scene import Scene, load_scene, scene_from_dict, scene_to_toml
+from solver.scene import LOAD_KINDS, NODE_CHAIN_LOADS, Scene, load_scene, scene_from_dict, scene_to_toml
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
@@ -82,7 +82,7 @@ def test_examples_validate(examples):
         ({"output": {"fibres": "friction"}}, "[output] fibres must be a list of strings"),
         ({"output": {"frames": 2.5}}, "[output] frames must be an integer"),
         ({"contact": {"friction": -1}}, "[contact] friction must be ≥ 0"),
-        ({"contact": {"pairing": "edges"}}, "[contact] pairing = 'edges' is not allowed; use one of: 'groups', 'nodes'"),
+        ({"contact": {"pairing": "edges"}}, "[contact] pairing = 'edges' is not allowed; use one of: 'auto', 'groups', 'nodes', 'node-chain'"),
         ({"contact": {"threads": "gpu"}}, "[contact] threads = 'gpu' is not allowed; use one of: 'auto', 'serial'"),
         ({"contact": {"damping_ratio": 1.5}}, "[contact] damping_ratio must be ≤ 1"),
         ({"contact": {"damping_ratio": -0.1}}, "[contact] damping_ratio must be ≥ 0"),
@@ -152,12 +152,23 @@ def test_toml_round_trip_and_overrides(tmp_path):
 def test_contact_pairing_key_reaches_the_contact_provider():
     from solver.scenes._common import contact_providers
 
-    for pairing in ("groups", "nodes"):
+    for pairing in ("groups", "nodes", "node-chain"):
         sc = scene_from_dict({"geometry": {"helix": {}}, "contact": {"pairing": pairing}})
         assert sc.contact.pairing == pairing
         (prov,) = contact_providers(sc, 1.0)
         assert prov.pairing == pairing
-    assert scene_from_dict({"geometry": {"helix": {}}, "contact": {}}).contact.pairing == "groups"
+    # the default "auto": the node-chain contact for the tension loads, the group pairing for the
+    # shear volume (crossings at any angle) and where a key asks for the group pairing
+    sc = scene_from_dict({"geometry": {"helix": {}}, "contact": {}})
+    assert sc.contact.pairing == "auto"
+    assert [p.pairing for p in contact_providers(sc, 1.0)] == ["node-chain"]
+    c = sc.contact
+    assert [c.pairing_for(k) for k in LOAD_KINDS] == ["node-chain" if k in NODE_CHAIN_LOADS else "groups"
+                                                       for k in LOAD_KINDS]
+    assert c.pairing_for("sve-shear") == "groups"
+    for key, value in (("overclosure", "ramp"), ("smoothing_um", 0.05)):
+        sc = scene_from_dict({"geometry": {"helix": {}}, "contact": {key: value}})
+        assert [p.pairing for p in contact_providers(sc, 1.0)] == ["groups"]
 
 
 def test_contact_threads_key_reaches_the_contact_provider():

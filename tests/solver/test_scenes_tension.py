@@ -132,27 +132,34 @@ def test_low_friction_staple_bundle_is_weaker(tmp_path):
 
 def test_contact_free_scene_never_calls_the_contact_kernels(tmp_path, monkeypatch):
     from solver import contact as contact_mod
+    from solver import node_contact as node_mod
     from solver._kernels import contact as kern
+    from solver._kernels import contact_node as kern_node
 
     calls = {"n": 0, "built": 0}
-    real = kern._pair_forces
 
-    def counting(*a):
-        calls["n"] += 1
-        return real(*a)
+    def counting(real):
+        def f(*a):
+            calls["n"] += 1
+            return real(*a)
+        return f
 
-    class Spy(contact_mod.BeamContact):
-        def __init__(self, *a, **k):
-            calls["built"] += 1
-            super().__init__(*a, **k)
+    for mod, names in ((kern, ("_pair_forces", "_pair_forces_par")),
+                       (kern_node, ("_entry_forces", "_entry_forces_par"))):
+        for name in names:
+            monkeypatch.setattr(mod, name, counting(getattr(mod, name)))
+    for mod, name in ((contact_mod, "BeamContact"), (node_mod, "NodeChainContact")):
+        class Spy(getattr(mod, name)):
+            def __init__(self, *a, **k):
+                calls["built"] += 1
+                super().__init__(*a, **k)
 
-    monkeypatch.setattr(kern, "_pair_forces", counting)
-    monkeypatch.setattr(contact_mod, "BeamContact", Spy)
+        monkeypatch.setattr(mod, name, Spy)
     res = run_scene(_tension(records=3, strain=0.005, mass_scaling=1e6), tmp_path / "free")
     assert res.status == "complete"
     assert calls == {"n": 0, "built": 0}
     assert "contact" not in " ".join(res.history)
-    # the same scene with [contact] does build and call them (the spy works)
+    # the same scene with [contact] does build and call them (the spies work)
     res = run_scene(_tension(records=3, strain=0.005, mu=0.0, mass_scaling=1e6), tmp_path / "with")
     assert calls["built"] == 1 and calls["n"] > 0
 
@@ -191,7 +198,9 @@ def test_yarn_outputs_per_fibre_migration_diameter_frames(tmp_path):
     d = res.history["yarn_diameter_mean_um"]
     assert 20 < d[0] < 40  # centre + ring at ≈10.4 μm of 5 μm fibres: ≈ 31 μm across
     assert len(list((out / "frames").glob("frame_*.vtp"))) >= 2
-    assert "final_fibres_above_strength_pct" in (out / "report.md").read_text()
+    report = (out / "report.md").read_text()
+    assert "final_fibres_above_strength_pct" in report
+    assert "pairing = auto (node-chain)" in report  # what the default ran
     assert 0.0 <= res.summary["max_high_frequency_share"] < 0.5  # no chatter
 
 
