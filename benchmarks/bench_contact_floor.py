@@ -10,6 +10,10 @@ five):
 - the segment–segment closest points of those pairs and their centreline distances, with
   nothing else (no forces, friction or group minima);
 - the whole contact step (serial contact kernels too, rebuilds included);
+- the solver's node-chain contact (``pairing = "node-chain"``, :class:`solver.NodeChainContact`)
+  on the same yarn run to the same strain at its own step: its whole step, and the part of it
+  in the entries' forces and scatter (``force_time_s``) and in the skin test and rebuilds
+  (``search_time_s``), wall time of the serial kernels;
 - an estimate for another contact model: a node-to-segment pass over the (node, partner fibre)
   contacts of the pairs in contact (each node of both fibres against the partner's segments, the
   partner element tracked by walking along its chain; gap, normal, penalty and damping, the
@@ -168,8 +172,8 @@ def _node_contacts(c, n_nodes: int):
     return np.ascontiguousarray(nodes[first]), np.ascontiguousarray(start[first]), nxt, prv, node_r
 
 
-def _case(mm: float, contact: bool):
-    return ring_spun_case(mm, contact={"friction": 0.3, "threads": "serial", "pairing": "groups"} if contact else None,
+def _case(mm: float, contact: bool, pairing: str = "groups"):
+    return ring_spun_case(mm, contact={"friction": 0.3, "threads": "serial", "pairing": pairing} if contact else None,
                           solver={"threads": "serial"})
 
 
@@ -186,6 +190,11 @@ def main(argv=None) -> None:
         sim.step(100)
     print(f"ring-spun yarn {a.mm:g} mm at {100 * case.strain_of_t(sim.t):.1f} % strain after {sim.n_steps} steps "
           f"({time.perf_counter() - t0:.0f} s)")
+    nc_case = _case(a.mm, True, "node-chain")
+    nc = nc_case.sim
+    while nc_case.strain_of_t(nc.t) < a.strain:
+        nc.step(100)
+    cnc = nc.providers[0]
     free = _case(a.mm, False).sim
     free.step(20)
     x = np.ascontiguousarray(sim.x)
@@ -203,7 +212,8 @@ def main(argv=None) -> None:
     n2s = (x, v, el, nxt, prv, c._r, node_r, m, cn, ce, ut, c.stiffness_N_m, c.tangential_stiffness_N_m,
            c.damping_ratio, 0.3, sim.dt, fn2s)
     _node_to_segment(*n2s)
-    res = {"free": [], "loads": [], "closest": [], "contact": [], "n2s": []}
+    res = {"free": [], "loads": [], "closest": [], "contact": [], "n2s": [], "nc": [], "nc_forces": [],
+           "nc_search": []}
     for _ in range(5):
         t = time.process_time()
         free.step(100)
@@ -220,7 +230,14 @@ def main(argv=None) -> None:
         t = time.process_time()
         sim.step(20)
         res["contact"].append((time.process_time() - t) / 20)
+        f0, s0 = cnc.force_time_s, cnc.search_time_s
+        t = time.process_time()
+        nc.step(20)
+        res["nc"].append((time.process_time() - t) / 20)
+        res["nc_forces"].append((cnc.force_time_s - f0) / 20)
+        res["nc_search"].append((cnc.search_time_s - s0) / 20)
     b = {k: min(v) for k, v in res.items()}
+    b["nc_forces"], b["nc_search"] = np.mean(res["nc_forces"]), np.mean(res["nc_search"])  # (rebuilds: not every round)
     E = sim.system.n_elements
     n_act = int(np.sum(c._p_fn > 0))
     print(f"{E} elements; candidate pairs {c.n_pairs} ({c.n_pairs / E:.2f} per element), not provably apart "
@@ -231,6 +248,11 @@ def main(argv=None) -> None:
         print(f"{label:<44} {1e3 * b[key]:>8.2f} {1e9 * b[key] / len(idx):>8.1f} {b[key] / b['free']:>11.2f}")
     print(f"{'whole contact step':<44} {1e3 * b['contact']:>8.2f} {'':>8} "
           f"{b['contact'] / b['free']:>11.2f}")
+    print(f"{'node-chain contact: whole step':<44} {1e3 * b['nc']:>8.2f} {'':>8} {b['nc'] / b['free']:>11.2f}   "
+          f"({cnc._n_ent} entries, {cnc.n_active} in contact; dt {nc.dt:.3g} s against {sim.dt:.3g} s)")
+    for key, label in (("nc_forces", "  of which entries' forces, scatter (mean)"),
+                       ("nc_search", "  of which skin test, rebuilds (mean)")):
+        print(f"{label:<44} {1e3 * b[key]:>8.2f} {'':>8} {b[key] / b['free']:>11.2f}")
     print(f"closest points of the pairs in contact only: {b['closest'] * n_act / len(idx) / b['free']:.2f} x the "
           "contact-free step")
     print(f"{'node-to-segment pass (estimate, see above)':<44} {1e3 * b['n2s']:>8.2f} {1e9 * b['n2s'] / len(cn):>8.1f} "

@@ -113,6 +113,23 @@ def _stick_spring_step(ux, uy, uz, nx, ny, nz, vtx, vty, vtz, kt, zeta, meff, ca
     return ftx, fty, ftz, ux, uy, uz, sl, qf, e_t_new
 
 
+@njit(cache=True, inline="always")
+def _damped_normal(f_el, kw, zeta, mi, mj, vn):
+    """A contact's normal force from its elastic part ``f_el`` [N] (penalty ``kw`` [N/m]), with
+    damping ``zeta`` of critical on the reduced mass of ``mi`` and ``mj`` [kg] at normal velocity
+    ``vn`` [m/s], never pulling (shared by the pair and the node-chain contact).
+
+    Returns the reduced mass [kg], the normal force and its damping part [N].
+    """
+    meff = mi * mj / (mi + mj) if mi + mj > 0.0 else 0.0
+    f_d = -2.0 * zeta * np.sqrt(kw * meff) * vn
+    fn = f_el + f_d
+    if fn < 0.0:  # no adhesion: damping may not pull
+        f_d = -f_el
+        fn = 0.0
+    return meff, fn, f_d
+
+
 _SNAP = 1e-9  # closest-point parameters this close to an end count as clamped to it
 _KINK_ZONE = 0.25  # neighbouring minima with feet this close (parameter) to their shared node merge
 
@@ -1001,13 +1018,7 @@ def _pair_forces(
             vn = vx * nx + vy * ny + vz * nz
             mi = (1.0 - s) * node_mass[a0] + s * node_mass[a1]
             mj = (1.0 - t) * node_mass[b0] + t * node_mass[b1]
-            meff = mi * mj / (mi + mj) if mi + mj > 0.0 else 0.0
-            f_el = -kn * ck if soft else -kw * geff[k]
-            f_d = -2.0 * zeta * np.sqrt(kw * meff) * vn
-            fn = f_el + f_d
-            if fn < 0.0:  # no adhesion: damping may not pull
-                f_d = -f_el
-                fn = 0.0
+            meff, fn, f_d = _damped_normal(-kn * ck if soft else -kw * geff[k], kw, zeta, mi, mj, vn)
             p_fn[k] = fn
             p_fd[k] = f_d
             qe = 0.0 if soft else 0.5 * kw * geff[k] * geff[k]  # (soft: e_grp)

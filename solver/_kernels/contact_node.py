@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit, prange  # noqa: F401  (prange: serial range in the serial kernels)
 
 from ._twin import parallel_twin
-from .contact import _LB_TOL, _LIVE, _stick_spring_step
+from .contact import _LB_TOL, _LIVE, _damped_normal, _stick_spring_step
 
 #: steps of the walk along the partner chain per entry and call (the nearest point moves by far
 #: less than an element per step; a walk cut short goes on from there at the next step)
@@ -328,15 +328,8 @@ def _entry_forces(x, v, elements, nb_el, node_mass, node_chain, node_s, chain_r,
                 vy = v[a, 1] - ((1.0 - t) * v[b0, 1] + t * v[b1, 1])
                 vz = v[a, 2] - ((1.0 - t) * v[b0, 2] + t * v[b1, 2])
                 vn = vx * nx + vy * ny + vz * nz
-                ma = node_mass[a]
-                mb = (1.0 - t) * node_mass[b0] + t * node_mass[b1]
-                meff = ma * mb / (ma + mb) if ma + mb > 0.0 else 0.0
-                f_el = -kw * ge
-                f_d = -2.0 * zeta * np.sqrt(kw * meff) * vn
-                fn = f_el + f_d
-                if fn < 0.0:  # no adhesion: damping may not pull
-                    f_d = -f_el
-                    fn = 0.0
+                meff, fn, f_d = _damped_normal(-kw * ge, kw, zeta, node_mass[a],
+                                               (1.0 - t) * node_mass[b0] + t * node_mass[b1], vn)
                 e_fn[q] = fn
                 e_fd[q] = f_d
                 qe += 0.5 * kw * ge * ge
