@@ -167,6 +167,7 @@ if sys.argv[8] == "full" and c is not None:  # on to 30 %: count and time the re
             "full_guard_reductions": sim.dt_safety_reductions}
     e_end = sim.energies()
     full.update(full_energy_err=e_end["energy_balance_error"], full_ke_ratio=e_end["kinetic_internal_ratio"],
+                full_force_N=float(case.history_row()["force_N"]),
                 full_rss_MB=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
     del c._rebuild
 ms = sim.mass_scaling if hasattr(sim, "mass_scaling") else 1e9
@@ -299,7 +300,8 @@ def main(argv=None) -> int:
                          f" {c['full_cpu_s'] / 60:>8.2f} {c['full_wall_s'] / 60:>9.2f}" if "full_rebuilds" in c
                          else f" {'-':>7} {'-':>7} {'-':>10} {'-':>8} {'-':>9}")
                       + f" {root.name:>12} {pairing:>10}"
-                      + (f"  (at the end: strain {c['full_strain']:.3f}, energy error {c['full_energy_err']:.2e}, "
+                      + (f"  (at the end: strain {c['full_strain']:.3f}, force {c.get('full_force_N', float('nan')):.3f} N, "
+                         f"energy error {c['full_energy_err']:.2e}, "
                          f"KE/U {c['full_ke_ratio']:.3g}, peak {c['full_rss_MB']:.0f} MB)" if "full_energy_err" in c else "")
                       + (f"  (run to 30 % stopped at strain {c['full_strain']:.3f}, step {c['full_steps']}: "
                          f"{c['full_stop']})" if c.get("full_stop") else ""), flush=True)
