@@ -335,6 +335,13 @@ def _smooth_weight(t: float, ramp_s: float) -> float:
     return 1.0 - u * u * (3.0 - 2.0 * u)
 
 
+def _scatter_cuts(n: int) -> np.ndarray:
+    """Bounds of the scatter's parts over ``n`` pairs or entries: ``SCATTER_PARTS`` ranges from
+    ``SCATTER_PARTS_MIN_PAIRS`` on, else one (a fixed number, not the threads': the same forces)."""
+    n_parts = SCATTER_PARTS if n >= SCATTER_PARTS_MIN_PAIRS else 1
+    return (np.arange(n_parts + 1, dtype=np.int64) * n) // n_parts
+
+
 class BeamContact:
     """Beam-to-beam contact with Coulomb friction (a ``ForceProvider``).
 
@@ -752,16 +759,33 @@ class BeamContact:
         """Restore :meth:`get_state` output (after :meth:`prepare` on the same system)."""
         if not self._prepared:
             raise _input_error("call prepare() before set_state()")
-        was = str(d.get("pairing", self.pairing))  # (states before 2026-12-22 do not say)
-        if was != self.pairing:
-            raise _input_error(f'this state is from a pairing = "{was}" contact, not "{self.pairing}": set '
-                               f'[contact] pairing = "{was}" in the scene to resume it')
+        self._check_state_pairing(d, self.pairing)  # (states before 2026-12-22 do not say)
         pairs = np.ascontiguousarray(d["pairs"], np.int64).reshape(-1, 2)
         self._pairs = pairs
         self._alloc(pairs.shape[0])
         self._ut[:] = d["ut"]
         self._slip[:] = d["slip"]
         self._off[:] = d["off"]
+        self._restore_list_state(d)
+        self._w_prev = float(d["w_prev"])
+        if "p_fd" in d:  # the last step's forces: the second half of their work is still to book
+            for key in ("p_fd", "p_ft", "p_n", "p_s", "p_t"):
+                getattr(self, "_" + key)[:] = d[key]
+        elif "fd_nodes" in d:  # checkpoints from before the per-pair booking keep nodal forces
+            self._legacy_nodes = (np.array(d["fd_nodes"], np.float64), np.array(d["ft_nodes"], np.float64))
+        _k._live_flags(self._ut, self._slip, self._p_fn, self._p_fd, self._p_ft, self._p_live)
+
+    def _check_state_pairing(self, d: dict, unlabelled: str) -> None:
+        """Refuse a state from another pairing (``unlabelled``: what a state that does not say is from)."""
+        was = str(d.get("pairing", unlabelled))
+        if was != self.pairing:
+            raise _input_error(f'this state is from a pairing = "{was}" contact, not "{self.pairing}": set '
+                               f'[contact] pairing = "{was}" in the scene to resume it (pairing = "auto", the '
+                               'default, ran "groups" before 2026-12-22)')
+
+    def _restore_list_state(self, d: dict) -> None:
+        """The build positions, their gaps, skin credits, energy accumulators and rebuild counts
+        of a state (after ``self._pairs`` and ``self._g_ref`` of its size are set)."""
         self._x_ref = np.ascontiguousarray(d["x_ref"], np.float64).copy()
         self._set_reference()
         _k._pair_gaps(self._x_ref, self._el, self._r, self._pairs, self._g_ref)
@@ -769,7 +793,6 @@ class BeamContact:
         self._e_damp = float(d["e_damp"])
         self._e_fric = float(d["e_fric"])
         self._e_off = float(d["e_off"])
-        self._w_prev = float(d["w_prev"])
         self.n_rebuilds = int(d["n_rebuilds"])
         self.n_partial_rebuilds = int(d.get("n_partial_rebuilds", 0))
         # skin credits (checkpoints from before partial rebuilds: lists from full builds, skin / 2)
@@ -777,12 +800,6 @@ class BeamContact:
         if credit.shape != self._credit.shape:
             raise _input_error(f"state 'credit' has shape {credit.shape}, expected {self._credit.shape}")
         self._credit[:] = credit
-        if "p_fd" in d:  # the last step's forces: the second half of their work is still to book
-            for key in ("p_fd", "p_ft", "p_n", "p_s", "p_t"):
-                getattr(self, "_" + key)[:] = d[key]
-        elif "fd_nodes" in d:  # checkpoints from before the per-pair booking keep nodal forces
-            self._legacy_nodes = (np.array(d["fd_nodes"], np.float64), np.array(d["ft_nodes"], np.float64))
-        _k._live_flags(self._ut, self._slip, self._p_fn, self._p_fd, self._p_ft, self._p_live)
 
     # ------------------------------------------------------------------ internals
     @property
@@ -836,8 +853,7 @@ class BeamContact:
         self._g_ref = np.zeros(p)  # gaps at the last build [m] (filled by _rebuild / set_state)
         self._work = self._pooled("work", (2, p), np.float64, None)  # scratch of the pair kernel
         self._slots = self._pooled("slots", (2 * p, 2), np.float64, None)  # (per pair end, for the groups)
-        n_parts = SCATTER_PARTS if p >= SCATTER_PARTS_MIN_PAIRS else 1  # (not the threads: the same forces)
-        self._scatter_cuts = (np.arange(n_parts + 1, dtype=np.int64) * p) // n_parts  # pair ranges of the scatter
+        self._scatter_cuts = _scatter_cuts(p)  # pair ranges of the scatter
         self.n_active = 0
 
     def _pooled(self, name: str, shape: tuple, dtype, fill) -> np.ndarray:

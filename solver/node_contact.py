@@ -40,9 +40,8 @@ import time
 
 import numpy as np
 
-from ._kernels import contact as _k
 from ._kernels import contact_node as _kn
-from .contact import SCATTER_PARTS, SCATTER_PARTS_MIN_PAIRS, BeamContact, _input_error, damped_step_factor
+from .contact import BeamContact, _input_error, _scatter_cuts, damped_step_factor
 
 __all__ = ["NodeChainContact"]
 
@@ -162,8 +161,7 @@ class NodeChainContact(BeamContact):
         self._e_n = self._pooled("e_n", (q, 3), np.float64, 0.0)
         self._e_t = self._pooled("e_t", (q,), np.float64, 0.0)
         self._e_gap = self._pooled("e_gap", (q,), np.float64, np.nan)
-        n_parts = SCATTER_PARTS if q >= SCATTER_PARTS_MIN_PAIRS else 1
-        self._scatter_cuts = (np.arange(n_parts + 1, dtype=np.int64) * q) // n_parts
+        self._scatter_cuts = _scatter_cuts(q)
         self._n_ent = q
         self._x_ref[:] = x
         self._set_reference()
@@ -297,7 +295,7 @@ class NodeChainContact(BeamContact):
         d = {"pairs": self._pairs.copy(), "x_ref": self._x_ref.copy(), "credit": self._credit.copy(),
              "e_el": self._e_el, "e_damp": self._e_damp, "e_fric": self._e_fric, "e_off": self._e_off,
              "n_rebuilds": self.n_rebuilds, "n_partial_rebuilds": self.n_partial_rebuilds,
-             "pairing": "node-chain"}
+             "pairing": self.pairing}
         for key in _STATE_KEYS:
             d[key] = np.array(getattr(self, "_" + key), copy=True)
         return d
@@ -306,31 +304,14 @@ class NodeChainContact(BeamContact):
         """Restore :meth:`get_state` output (after :meth:`prepare` on the same system)."""
         if not self._prepared:
             raise _input_error("call prepare() before set_state()")
-        was = str(d.get("pairing", "groups"))  # (a segment-pair state before 2026-12-22 does not say)
-        if was != "node-chain":
-            raise _input_error(f'this state is from a pairing = "{was}" contact, not "node-chain": set [contact] '
-                               f'pairing = "{was}" in the scene to resume it (pairing = "auto", the default, '
-                               'ran "groups" before 2026-12-22)')
+        self._check_state_pairing(d, "groups")  # (a segment-pair state before 2026-12-22 does not say)
         self._pairs = np.ascontiguousarray(d["pairs"], np.int64).reshape(-1, 2)
-        self._x_ref = np.ascontiguousarray(d["x_ref"], np.float64).copy()
-        self._set_reference()
         self._g_ref = np.zeros(self._pairs.shape[0])
-        _k._pair_gaps(self._x_ref, self._el, self._r, self._pairs, self._g_ref)
-        credit = np.asarray(d["credit"], np.float64)
-        if credit.shape != self._credit.shape:
-            raise _input_error(f"state 'credit' has shape {credit.shape}, expected {self._credit.shape}")
-        self._credit[:] = credit
+        self._restore_list_state(d)
         for key in _STATE_KEYS:
             setattr(self, "_" + key, np.ascontiguousarray(d[key]).copy())
-        self._e_el = float(d["e_el"])
-        self._e_damp = float(d["e_damp"])
-        self._e_fric = float(d["e_fric"])
-        self._e_off = float(d["e_off"])
-        self.n_rebuilds = int(d["n_rebuilds"])
-        self.n_partial_rebuilds = int(d["n_partial_rebuilds"])
         q = self._e_node.shape[0]
-        n_parts = SCATTER_PARTS if q >= SCATTER_PARTS_MIN_PAIRS else 1
-        self._scatter_cuts = (np.arange(n_parts + 1, dtype=np.int64) * q) // n_parts
+        self._scatter_cuts = _scatter_cuts(q)
         self._n_ent = q
         self._node_disp[:] = 0.0
         self._disp_el[:] = 0.0
