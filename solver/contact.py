@@ -19,7 +19,12 @@ Model
   yarn then keeps its list; the old test (every node within ``skin/2`` of a
   common translation) is the case F = I. (On the ring-spun yarn's tension run
   the rebuild count is about unchanged: relative motion of neighbouring fibres in
-  the dynamic run, not the stretch, uses the skin; ``bench_yarn_tension.py``.) Each step, a pair whose bound
+  the dynamic run, not the stretch, uses the skin; ``bench_yarn_tension.py``.)
+  When the translations fail, the fitted map adds to the affine fit a field
+  piecewise linear along the reference's principal axis (slabs of about five
+  elements: :func:`solver._kernels.contact._axial_map_residuals`), which follows a
+  stretch that varies along the yarn (the strain wave from the pulled ends) and
+  leaves the bulk of the elements ~5x smaller residuals. Each step, a pair whose bound
   ``sigma (g_ref + R) - R - rho_i - rho_j`` from its gap at the build is still
   positive is skipped without a closest-point computation (it cannot act).
 * Partial rebuilds: the test runs per element on skin credits ``c_e`` (every pair missing
@@ -28,7 +33,8 @@ Model
   one runs out, only the elements whose margin fell below a quarter of the skin (and every
   oversize element) are searched again, if they are at most a tenth of all; the others keep
   their pairs and their margins as credits (:func:`solver._kernels.contact._credit_margins`),
-  else the list is rebuilt in full. A few fast fibres (a stretched yarn's largest residuals)
+  else the list is rebuilt in full. (:class:`solver.NodeChainContact` then builds again only
+  the entries of nodes whose elements' pairs changed.) A few fast fibres (a stretched yarn's largest residuals)
   then cost a search of their own elements instead of all. Same forces as full rebuilds.
   3 mm ring-spun yarn at 20 % strain, 150 steps: 14 of 17 rebuilds partial (~2,300 of 57,537
   elements searched), broad phase 19.3 -> 12.3 ms per step serial, 15.6 -> 10.2 with threads.
@@ -101,6 +107,12 @@ DAMPING_CALIBRATED = 0.3
 _PARTIAL_MARGIN = 0.25
 #: ... unless more than this share of the elements would be searched: then a full rebuild
 _PARTIAL_MAX_SHARE = 0.1
+#: slabs of the skin test's fitted map (:func:`solver._kernels.contact._axial_map_residuals`) span about
+#: this many median elements along the axis (3 mm ring-spun yarn at 15 %: 5 leaves median element
+#: residuals of 0.013 um per rebuild interval, 27 of 0.019, one affine map 0.10) ...
+_SLAB_ELEMENTS = 5
+#: ... and are at most this many
+_MAX_SLABS = 4096
 #: element count from which the default (``parallel=None``) runs the contact kernels on numba threads
 #: (when numba has more than one): 3 mm ring-spun yarn at 20 % strain, 2 free cores, 50 against 88 ms per step
 PARALLEL_MIN_ELEMENTS = 2000
@@ -544,6 +556,8 @@ class BeamContact:
         self._margin = np.zeros(self._el.shape[0])  # skin margins now [m]
         self._r_hi = 2.0 * float(self._r.max()) if self._r.size else 0.0
         self._r_lo = 2.0 * float(self._r.min()) if self._r.size else 0.0
+        el_len = np.linalg.norm(a["x0"][self._el[:, 1]] - a["x0"][self._el[:, 0]], axis=1)
+        self._l_typ = float(np.median(el_len[el_len > 0])) if np.any(el_len > 0) else 1.0
         self._prepare_arrays(a)
         self._alloc(0)
         self._x_ref = a["x0"].copy()
@@ -657,6 +671,14 @@ class BeamContact:
         step's second half of damping and friction work [J] booked before its pairs go."""
         _, self._sigma = _k._affine_skin_test(x, self._x_ref, self._xc, self._minv, self._skin,
                                               self._r_hi, self._r_lo, self._el, self._node_disp,
+                                              self._disp_el, self._mom)
+        least = _k._credit_margins(self._credit, self._r, self._disp_el, self._sigma, self._margin)
+        if 2.0 * least > _k._SKIN_TOL * self._skin:
+            return 0.0, 0.0
+        # the fitted map: affine plus a piecewise-linear field along the axis (a stretch that
+        # is not uniform along the yarn); its margins decide, and pick the elements to search
+        self._sigma = _k._axial_map_residuals(x, self._x_ref, self._xc, self._minv, self._axis, self._z0,
+                                              self._zh, self._n_slab, self._el, self._node_disp,
                                               self._disp_el, self._mom)
         least = _k._credit_margins(self._credit, self._r, self._disp_el, self._sigma, self._margin)
         if 2.0 * least > _k._SKIN_TOL * self._skin:
@@ -875,17 +897,7 @@ class BeamContact:
         ``self._margin``) only the pairs of the elements whose margin ran low searched again."""
         if partial:
             lim = _PARTIAL_MARGIN * self._skin
-            hot = self._margin < lim
-            if hot.sum() > _PARTIAL_MAX_SHARE * hot.size and self._sigma == 1.0:
-                # the test kept a translation (a few fast fibres set the largest residual): the
-                # least-squares affine map may leave far fewer elements short of margin
-                margin = np.empty_like(self._margin)
-                disp_el = np.empty_like(self._disp_el)
-                _k._fit_margins(x, self._x_ref, self._xc, self._minv, self._credit, self._r, self._el,
-                                self._node_disp, disp_el, margin, self._mom)
-                hot_fit = margin < lim
-                if hot_fit.sum() < hot.sum():
-                    hot, self._margin = hot_fit, margin
+            hot = self._margin < lim  # (margins of the skin test's fitted map)
             if hot.sum() <= _PARTIAL_MAX_SHARE * hot.size:
                 self._partial_rebuild(x, hot)
                 return
@@ -937,4 +949,13 @@ class BeamContact:
         xr = self._x_ref
         self._xc = xr.mean(axis=0) if xr.shape[0] else np.zeros(3)
         d = xr - self._xc
-        self._minv = np.ascontiguousarray(np.linalg.pinv(d.T @ d, rcond=1e-10, hermitian=True))
+        mm = d.T @ d
+        self._minv = np.ascontiguousarray(np.linalg.pinv(mm, rcond=1e-10, hermitian=True))
+        # the axis of the fitted map's piecewise-linear field: the reference's principal axis,
+        # slabs of about _SLAB_ELEMENTS median elements over the whole span
+        self._axis = np.ascontiguousarray(np.linalg.eigh(mm)[1][:, -1])
+        z = d @ self._axis
+        self._z0 = float(z.min()) if z.size else 0.0
+        span = float(z.max()) - self._z0 if z.size else 0.0
+        self._n_slab = int(min(max(span // (_SLAB_ELEMENTS * self._l_typ), 1), _MAX_SLABS))
+        self._zh = span / self._n_slab if span > 0 else 1.0

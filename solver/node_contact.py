@@ -40,6 +40,7 @@ import time
 
 import numpy as np
 
+from ._kernels import contact as _k
 from ._kernels import contact_node as _kn
 from .contact import BeamContact, _input_error, _scatter_cuts, damped_step_factor
 
@@ -136,13 +137,7 @@ class NodeChainContact(BeamContact):
         self._g_ref = g_ref
         node, chain, seed, g0 = _kn._build_entries(new, g_ref, self._el, self._chain, self._side_weight,
                                                    self._node_el)
-        q = node.shape[0]
-        self._flip = 1 - getattr(self, "_flip", 0)
-        h = str(self._flip)
-        ut = self._pooled("ut" + h, (q, 3), np.float64, None)
-        slip = self._pooled("slip" + h, (q,), np.bool_, None)
-        off = self._pooled("off" + h, (q,), np.float64, None)
-        live = self._pooled("e_live", (q,), np.uint8, None)
+        ut, slip, off, live = self._entry_pools(node.shape[0])
         seg = seed
         if self._e_node is not None:
             _kn._transfer_entries(self._e_node, self._e_chain, self._e_seg, self._ut, self._slip, self._off,
@@ -152,9 +147,58 @@ class NodeChainContact(BeamContact):
             slip.fill(False)
             off.fill(0.0)
             live.fill(0)
-        self._e_node, self._e_chain, self._e_seg, self._e_g0 = node, chain, seg, g0
+        w = self._side_weight[self._node_chain[node], chain] * (self._node_len[node] / self._l_med)
+        self._adopt(node, chain, seg, g0, w, ut, slip, off, live, x)
+
+    def _partial_rebuild(self, x: np.ndarray, hot: np.ndarray) -> None:
+        """Search again from the ``hot`` elements only, as :meth:`BeamContact._partial_rebuild`,
+        and rebuild only the entries of the nodes whose elements' pairs changed.
+
+        Cost O(hot) in searches, closest points and entries built, plus a few light passes over
+        the pair list and the entries: the kept pairs' gaps are not computed again (only the
+        entries use them), and the kept entries' gap bounds move to the new build by the skin
+        test's map. Only the nodes of elements whose pairs changed (a pair left or joined) get
+        their entries built again. The entries, their order and their history are those of a
+        rebuild from the merged list (tested); only the kept entries' bounds are lower.
+        """
+        new_p, new_g = _k._hot_pairs_gaps(x, self._el, self._r, self._skin, self._fibre, self._s_lo, self._s_hi,
+                                          self.exclusion_radii, hot, self._par_rebuild)  # (marks oversize hot)
+        pairs, changed = _kn._partial_pairs(self._pairs, hot, new_p)
+        node_aff, touch = _kn._affected_nodes(changed, self._el, self._node_el)
+        sub = _kn._pairs_touching(pairs, touch)
+        g_sub = np.empty(sub.shape[0])
+        _k._pair_gaps(x, self._el, self._r, sub, g_sub)
+        s_node, s_chain, s_seed, s_g0 = _kn._build_entries(sub, g_sub, self._el, self._chain, self._side_weight,
+                                                           self._node_el)
+        q = int(np.count_nonzero(~node_aff[self._e_node])) + int(np.count_nonzero(node_aff[s_node]))
+        _kn._chain_rho(self._disp_el, self._chain, self._rho)  # (this step's map: the skin test's)
+        node, chain, seg = (np.empty(q, np.int64) for _ in range(3))
+        g0, w = np.empty(q), np.empty(q)
+        ut, slip, off, live = self._entry_pools(q)
+        _kn._splice_entries(self._e_node, self._e_chain, self._e_seg, self._e_g0, self._e_w, self._ut, self._slip,
+                            self._off, s_node, s_chain, s_seed, s_g0, node_aff, self._node_chain, self._chain_r,
+                            self._node_disp, self._rho, self._sigma, self._side_weight, self._node_len,
+                            self._l_med, node, chain, seg, g0, w, ut, slip, off, live)
+        np.minimum(self._margin, 0.5 * self._skin, out=self._credit)
+        self._credit[hot] = 0.5 * self._skin
+        self.n_partial_rebuilds += 1
+        self._pairs = pairs
+        self._g_ref = np.zeros(0)  # (the kept pairs' gaps are not kept: only the entries use them)
+        self._adopt(node, chain, seg, g0, w, ut, slip, off, live, x)
+
+    def _entry_pools(self, q: int) -> tuple[np.ndarray, ...]:
+        """Pooled friction-history arrays for ``q`` entries (not those of the current list)."""
+        self._flip = 1 - getattr(self, "_flip", 0)
+        h = str(self._flip)
+        return (self._pooled("ut" + h, (q, 3), np.float64, None), self._pooled("slip" + h, (q,), np.bool_, None),
+                self._pooled("off" + h, (q,), np.float64, None), self._pooled("e_live", (q,), np.uint8, None))
+
+    def _adopt(self, node, chain, seg, g0, w, ut, slip, off, live, x: np.ndarray) -> None:
+        """Make these the entries (their forces 0: the last step's second half of work is booked)
+        with the build at ``x``."""
+        q = node.shape[0]
+        self._e_node, self._e_chain, self._e_seg, self._e_g0, self._e_w = node, chain, seg, g0, w
         self._ut, self._slip, self._off, self._e_live = ut, slip, off, live
-        self._e_w = self._side_weight[self._node_chain[node], chain] * (self._node_len[node] / self._l_med)
         self._e_fn = self._pooled("e_fn", (q,), np.float64, 0.0)
         self._e_fd = self._pooled("e_fd", (q,), np.float64, 0.0)
         self._e_ft = self._pooled("e_ft", (q, 3), np.float64, 0.0)
@@ -172,7 +216,7 @@ class NodeChainContact(BeamContact):
 
     def _evaluate(self, x: np.ndarray, v: np.ndarray, kn: float, kt: float, zeta: float, mu_s: float,
                   mu_k: float, dt: float, parallel: bool) -> tuple[float, float, float]:
-        _kn._chain_rho(self._node_disp, self._node_chain, self._rho)
+        _kn._chain_rho(self._disp_el, self._chain, self._rho)
         return (_kn._entry_forces_par if parallel else _kn._entry_forces)(
             x, v, self._el, self._nb_el, self._m, self._node_chain, self._node_s, self._chain_r, self._s_lo,
             self._s_hi, self.exclusion_radii, self._e_node, self._e_chain, self._e_seg, self._e_g0, self._e_w,
@@ -183,6 +227,7 @@ class NodeChainContact(BeamContact):
     def _initial_overclosures(self, x0: np.ndarray) -> None:
         x0 = np.ascontiguousarray(x0, np.float64)
         self._node_disp[:] = 0.0
+        self._disp_el[:] = 0.0
         e_unit = self._evaluate(x0, np.zeros_like(x0), 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, False)[0]
         over = self._e_fn > 0
         gap = self._e_gap.copy()

@@ -323,16 +323,130 @@ def _lsq_map(x, x_ref, xc, minv, mom, at, b):
 
 
 @njit(cache=True)
-def _fit_margins(x, x_ref, xc, minv, credit, radius, elements, node_disp, disp_el, out, mom):
-    """The skin margins (:func:`_credit_margins`) for the least-squares affine map of the motion
-    (the map a stretched yarn follows; it may lose to a translation on the largest residual, set
-    by a few fast fibres, and still leave far fewer elements with low margins). Fills
-    ``node_disp``, ``disp_el`` (its residuals) and ``out``; returns its sigma."""
+def _axial_map_residuals(x, x_ref, xc, minv, axis, z0, h, n_slab, elements, node_disp, out_el, mom):
+    """Residuals of the motion since the build for an affine map plus a piecewise-linear axial field.
+
+    The map is ``phi(X) = X + (X - xc) at + b + U(Z)``, ``Z = (X - xc) . axis`` and ``U`` linear
+    in Z on each of ``n_slab`` slabs ``[z0 + k h, z0 + (k + 1) h]`` (continuous, knot values
+    ``U_k``): the least-squares affine fit first (:func:`_lsq_map`), then ``U`` fitted to what it
+    leaves (least squares in the hat functions with a small first-difference penalty, so empty
+    slabs interpolate). It follows a stretch that is not uniform along the yarn (a strain wave
+    of the pulled ends), where one affine map leaves the bulk of the elements with residuals ~5x
+    larger (3 mm ring-spun yarn at 15 %: median 0.10 against 0.02 um per rebuild interval).
+
+    Bound: for any two points ``phi(P) - phi(Q) = (I + at^T + W axis^T)(P - Q)`` with W the mean
+    slope of U between ``Z_Q`` and ``Z_P``, a convex combination of the slab slopes ``W_k``; so
+    ``|phi(P) - phi(Q)| >= sigma |P - Q|`` with ``sigma = sigma_min(I + at^T + Wm axis^T) - max_k
+    |W_k - Wm|`` (Wm the slopes' midrange). Along a segment the map is not linear where the
+    segment crosses a knot: its points sit off the chord of their nodes' images by at most
+    ``|dZ| / 4`` times the spread of the slopes it spans (slabs ``k_a .. k_b``: ``|W_kb - W_ka|``
+    when adjacent, else twice the largest ``|W_k - Wm|``), added to the element's residual.
+
+    Fills ``node_disp`` (N,) (node residuals [m]) and ``out_el`` (E,) (the largest of each
+    element's two plus its chord term [m]); ``mom`` (6, 3) scratch. Returns sigma.
+    """
+    n = x.shape[0]
     at = np.zeros((3, 3))
     b = np.zeros(3)
-    _, sigma = _lsq_map(x, x_ref, xc, minv, mom, at, b)
-    _map_residuals(x, x_ref, xc, at, b, elements, node_disp, disp_el)
-    _credit_margins(credit, radius, disp_el, sigma, out)
+    _lsq_map(x, x_ref, xc, minv, mom, at, b)
+    k1 = n_slab + 1
+    dg = np.zeros(k1)
+    of = np.zeros(k1)
+    rhs = np.zeros((k1, 3))
+    for q in range(n):
+        z = 0.0
+        for d in range(3):
+            z += (x_ref[q, d] - xc[d]) * axis[d]
+        s = (z - z0) / h
+        k = min(max(int(np.floor(s)), 0), n_slab - 1)
+        w = min(max(s - k, 0.0), 1.0)
+        dg[k] += (1.0 - w) * (1.0 - w)
+        dg[k + 1] += w * w
+        of[k] += w * (1.0 - w)
+        for d in range(3):
+            r = (x[q, d] - x_ref[q, d] - b[d] - (x_ref[q, 0] - xc[0]) * at[0, d]
+                 - (x_ref[q, 1] - xc[1]) * at[1, d] - (x_ref[q, 2] - xc[2]) * at[2, d])
+            rhs[k, d] += (1.0 - w) * r
+            rhs[k + 1, d] += w * r
+    lam = 1e-3 * max(n / k1, 1.0)  # first-difference penalty: lam (U_k+1 - U_k)^2
+    for k in range(n_slab):
+        dg[k] += lam
+        dg[k + 1] += lam
+        of[k] -= lam
+    for k in range(k1):
+        dg[k] += 1e-12 * lam  # (the constant mode, if every node is gone)
+    # tridiagonal solve (Thomas; symmetric positive definite)
+    cp = np.zeros(k1)
+    u_k = rhs.copy()
+    piv = dg[0]
+    cp[0] = of[0] / piv
+    for d in range(3):
+        u_k[0, d] /= piv
+    for k in range(1, k1):
+        piv = dg[k] - of[k - 1] * cp[k - 1]
+        cp[k] = of[k] / piv if k < n_slab else 0.0
+        for d in range(3):
+            u_k[k, d] = (u_k[k, d] - of[k - 1] * u_k[k - 1, d]) / piv
+    for k in range(n_slab - 1, -1, -1):
+        for d in range(3):
+            u_k[k, d] -= cp[k] * u_k[k + 1, d]
+    # slab slopes, their midrange and spread
+    slope = np.empty((n_slab, 3))
+    lo = np.full(3, np.inf)
+    hi = np.full(3, -np.inf)
+    for k in range(n_slab):
+        for d in range(3):
+            slope[k, d] = (u_k[k + 1, d] - u_k[k, d]) / h
+            lo[d] = min(lo[d], slope[k, d])
+            hi[d] = max(hi[d], slope[k, d])
+    wm = 0.5 * (lo + hi)
+    spread = 0.0
+    for k in range(n_slab):
+        s2 = 0.0
+        for d in range(3):
+            s2 += (slope[k, d] - wm[d]) ** 2
+        spread = max(spread, np.sqrt(s2))
+    f = np.eye(3)
+    for a in range(3):
+        for d in range(3):
+            f[d, a] += at[a, d] + wm[d] * axis[a]
+    ev = np.linalg.eigvalsh(f.T @ f)
+    sigma = np.sqrt(max(ev[0], 0.0)) * (1.0 - 1e-12) - spread
+    # residuals per node, then per element with the chord term
+    slab = np.empty(n, np.int64)
+    zr = np.empty(n)
+    for q in range(n):
+        z = 0.0
+        for d in range(3):
+            z += (x_ref[q, d] - xc[d]) * axis[d]
+        s = (z - z0) / h
+        k = min(max(int(np.floor(s)), 0), n_slab - 1)
+        w = min(max(s - k, 0.0), 1.0)
+        slab[q] = k
+        zr[q] = z
+        r2 = 0.0
+        for d in range(3):
+            r = (x[q, d] - x_ref[q, d] - b[d] - (x_ref[q, 0] - xc[0]) * at[0, d]
+                 - (x_ref[q, 1] - xc[1]) * at[1, d] - (x_ref[q, 2] - xc[2]) * at[2, d]
+                 - (1.0 - w) * u_k[k, d] - w * u_k[k + 1, d])
+            r2 += r * r
+        node_disp[q] = np.sqrt(r2)
+    for e in range(elements.shape[0]):
+        p = elements[e, 0]
+        q = elements[e, 1]
+        ka = slab[p]
+        kb = slab[q]
+        dev = 0.0
+        if ka != kb:
+            if abs(ka - kb) == 1:
+                s2 = 0.0
+                for d in range(3):
+                    s2 += (slope[ka, d] - slope[kb, d]) ** 2
+                jump = np.sqrt(s2)
+            else:
+                jump = 2.0 * spread
+            dev = 0.25 * abs(zr[q] - zr[p]) * jump * (1.0 + 1e-12)
+        out_el[e] = max(node_disp[p], node_disp[q]) + dev
     return sigma
 
 

@@ -164,13 +164,14 @@ def _transfer_entries(old_node, old_chain, old_seg, old_ut, old_slip, old_off,
 
 
 @njit(cache=True)
-def _chain_rho(node_disp, node_chain, out):
-    """Largest node residual displacement per chain [m] (``out`` (n_chain,), overwritten)."""
+def _chain_rho(disp_el, elem_chain, out):
+    """Largest element residual displacement per chain [m] (``out`` (n_chain,), overwritten): a
+    bound on every point of the chain (an element's residual covers its points, not only its nodes)."""
     out[:] = 0.0
-    for a in range(node_disp.shape[0]):
-        c = node_chain[a]
-        if c >= 0 and node_disp[a] > out[c]:
-            out[c] = node_disp[a]
+    for e in range(disp_el.shape[0]):
+        c = elem_chain[e]
+        if disp_el[e] > out[c]:
+            out[c] = disp_el[e]
 
 
 @njit(cache=True, inline="always")
@@ -231,9 +232,10 @@ def _entry_forces(x, v, elements, nb_el, node_mass, node_chain, node_s, chain_r,
         ``e_fd``, ``e_ft``, ``e_n``, ``e_t``, ``e_seg`` hold the last step's (the second half of its
         work is booked here, as in :func:`solver._kernels.contact._pair_forces`).
     e_live : (Q,) uint8 — ``_LIVE`` where the entry holds forces or history (updated).
-    node_disp : (N,) residual displacements since the build [m]; chain_rho : (C,) their largest
-        per chain; sigma : the affine map's smallest singular value. An entry with
-        ``sigma (g0 + R) - R - rho_a - rho_B > 0`` is provably apart and skipped.
+    node_disp : (N,) residual displacements since the build [m]; chain_rho : (C,) the elements'
+        largest per chain; sigma : the skin test map's lower Lipschitz bound. An entry with
+        ``sigma (g0 + R) - R - rho_a - rho_B > 0`` is provably apart and skipped; ``rho_B`` is the
+        chain's largest (``chain_rho``).
 
     Returns
     -------
@@ -441,3 +443,172 @@ def _entry_magnitudes(elements, e_node, e_seg, e_t, e_fn, e_ft, out_fn, out_ft):
         out_fn[b1] += t * fn
         out_ft[b0] += (1.0 - t) * ft
         out_ft[b1] += t * ft
+
+
+@njit(cache=True)
+def _partial_pairs(old_pairs, hot, hot_pairs):
+    """The pair list after a partial rebuild and the elements whose pairs changed.
+
+    ``old_pairs`` (P, 2) and ``hot_pairs`` (the search's pairs of the ``hot`` elements) sorted
+    lexicographically. Returns ``(pairs, changed)``: the old pairs of two elements not hot merged
+    in order with the hot pairs, and (E,) bool — both elements of every pair in one list and not
+    the other (a pair that left or joined; most of a hot element's pairs stay).
+    """
+    changed = np.zeros(hot.shape[0], np.bool_)
+    n_old = old_pairs.shape[0]
+    n_hot = hot_pairs.shape[0]
+    n_keep = 0
+    for k in range(n_old):
+        if not (hot[old_pairs[k, 0]] or hot[old_pairs[k, 1]]):
+            n_keep += 1
+    out = np.empty((n_keep + n_hot, 2), np.int64)
+    a = 0
+    b = 0
+    r = 0
+    while a < n_old or b < n_hot:
+        if b < n_hot and a < n_old and old_pairs[a, 0] == hot_pairs[b, 0] and old_pairs[a, 1] == hot_pairs[b, 1]:
+            out[r, 0] = hot_pairs[b, 0]  # (in both lists)
+            out[r, 1] = hot_pairs[b, 1]
+            r += 1
+            a += 1
+            b += 1
+        elif b >= n_hot or (a < n_old and (old_pairs[a, 0] < hot_pairs[b, 0] or (
+                old_pairs[a, 0] == hot_pairs[b, 0] and old_pairs[a, 1] < hot_pairs[b, 1]))):
+            i = old_pairs[a, 0]
+            j = old_pairs[a, 1]
+            if hot[i] or hot[j]:  # left the list
+                changed[i] = True
+                changed[j] = True
+            else:
+                out[r, 0] = i
+                out[r, 1] = j
+                r += 1
+            a += 1
+        else:  # joined the list
+            changed[hot_pairs[b, 0]] = True
+            changed[hot_pairs[b, 1]] = True
+            out[r, 0] = hot_pairs[b, 0]
+            out[r, 1] = hot_pairs[b, 1]
+            r += 1
+            b += 1
+    return out, changed
+
+
+@njit(cache=True)
+def _affected_nodes(affected, elements, node_el):
+    """The nodes of the ``affected`` elements (those whose pairs changed) (N,) bool, and the elements of those nodes (E,)
+    bool: the pairs an affected node's entries come from all have one of these elements."""
+    n_nodes = node_el.shape[0]
+    node_aff = np.zeros(n_nodes, np.bool_)
+    for e in range(elements.shape[0]):
+        if affected[e]:
+            node_aff[elements[e, 0]] = True
+            node_aff[elements[e, 1]] = True
+    touch = np.zeros(elements.shape[0], np.bool_)
+    for a in range(n_nodes):
+        if node_aff[a]:
+            for side in range(2):
+                e = node_el[a, side]
+                if e >= 0:
+                    touch[e] = True
+    return node_aff, touch
+
+
+@njit(cache=True)
+def _pairs_touching(pairs, touch):
+    """The pairs (rows of ``pairs``) with an element marked in ``touch``: (S, 2), in order."""
+    n = 0
+    for k in range(pairs.shape[0]):
+        if touch[pairs[k, 0]] or touch[pairs[k, 1]]:
+            n += 1
+    out = np.empty((n, 2), np.int64)
+    m = 0
+    for k in range(pairs.shape[0]):
+        if touch[pairs[k, 0]] or touch[pairs[k, 1]]:
+            out[m, 0] = pairs[k, 0]
+            out[m, 1] = pairs[k, 1]
+            m += 1
+    return out
+
+
+@njit(cache=True)
+def _splice_entries(old_node, old_chain, old_seg, old_g0, old_w, old_ut, old_slip, old_off,
+                    sub_node, sub_chain, sub_seed, sub_g0, node_aff,
+                    node_chain, chain_r, node_disp, chain_rho, sigma, side_w, node_len, l_med,
+                    new_node, new_chain, new_seg, new_g0, new_w, new_ut, new_slip, new_off, new_live):
+    """The entries after a partial rebuild: the old entries of the nodes not affected (state
+    kept, the gap bound ``g0`` moved to the build at ``x``: ``sigma (g0 + R) - R - rho_a -
+    rho_B`` as in :func:`_entry_forces`) merged in (node, chain) order with the entries built again for the affected nodes
+    (``sub_*``, from :func:`_build_entries` on the pairs those come from; entries of other nodes
+    in it are passed over), which take the tracked element and friction history of an old entry
+    of the same node and chain (as :func:`_transfer_entries`). ``new_*`` are sized by the caller
+    (the kept old entries plus the affected nodes' new ones); ``new_live`` gets ``_LIVE`` where
+    history is held. Returns the number written.
+    """
+    n_old = old_node.shape[0]
+    n_sub = sub_node.shape[0]
+    big = node_aff.shape[0]
+    p = 0
+    r = 0
+    w = 0
+    while True:
+        while r < n_sub and not node_aff[sub_node[r]]:
+            r += 1
+        a_o = old_node[p] if p < n_old else big
+        a_s = sub_node[r] if r < n_sub else big
+        if a_o == big and a_s == big:
+            break
+        if a_o < a_s:
+            if not node_aff[a_o]:
+                c = old_chain[p]
+                rr = chain_r[node_chain[a_o]] + chain_r[c]
+                new_node[w] = a_o
+                new_chain[w] = c
+                new_seg[w] = old_seg[p]
+                new_g0[w] = sigma * (old_g0[p] + rr) - rr - node_disp[a_o] - chain_rho[c]
+                new_w[w] = old_w[p]
+                new_ut[w, 0] = old_ut[p, 0]
+                new_ut[w, 1] = old_ut[p, 1]
+                new_ut[w, 2] = old_ut[p, 2]
+                new_slip[w] = old_slip[p]
+                new_off[w] = old_off[p]
+                held = old_slip[p] or old_ut[p, 0] != 0.0 or old_ut[p, 1] != 0.0 or old_ut[p, 2] != 0.0
+                new_live[w] = _LIVE if held else 0
+                w += 1
+            p += 1  # (an affected node without new entries loses its old ones)
+            continue
+        a = a_s
+        p_end = p
+        while p_end < n_old and old_node[p_end] == a:
+            p_end += 1
+        q = p
+        while r < n_sub and sub_node[r] == a:
+            c = sub_chain[r]
+            while q < p_end and old_chain[q] < c:
+                q += 1
+            new_node[w] = a
+            new_chain[w] = c
+            new_g0[w] = sub_g0[r]
+            new_w[w] = side_w[node_chain[a], c] * (node_len[a] / l_med)
+            if q < p_end and old_chain[q] == c:
+                new_seg[w] = old_seg[q]
+                new_ut[w, 0] = old_ut[q, 0]
+                new_ut[w, 1] = old_ut[q, 1]
+                new_ut[w, 2] = old_ut[q, 2]
+                new_slip[w] = old_slip[q]
+                new_off[w] = old_off[q]
+                held = old_slip[q] or old_ut[q, 0] != 0.0 or old_ut[q, 1] != 0.0 or old_ut[q, 2] != 0.0
+                new_live[w] = _LIVE if held else 0
+            else:
+                new_seg[w] = sub_seed[r]
+                new_ut[w, 0] = 0.0
+                new_ut[w, 1] = 0.0
+                new_ut[w, 2] = 0.0
+                new_slip[w] = False
+                new_off[w] = 0.0
+                new_live[w] = 0
+            w += 1
+            r += 1
+        p = max(p, p_end)
+    return w
+

@@ -828,3 +828,43 @@ def test_scatter_in_parts_adds_the_same_forces_serial_and_threaded():
     assert np.array_equal(out[1][0], out[2][0])
     np.testing.assert_allclose(out[1][0], out[0][0], rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(out[0][0].sum(axis=0), 0.5 * x.shape[0], rtol=1e-12)  # internal forces
+
+
+def test_axial_map_bounds_every_pair_under_a_strain_wave():
+    """The skin test's fitted map (affine plus a piecewise-linear field along the axis) on a
+    bundle stretched non-uniformly along it (a strain wave, a lateral wave, contraction and
+    jitter): every pair's gap now is at least ``sigma g0 - rho_i - rho_j`` (centrelines), and
+    the residuals are smaller than the affine map's alone."""
+    x0, el = random_bundle(10, 20, seed=4, length=300e-6, spread=12e-6)
+    a = system_arrays(make_system(x0, el))
+    pairs = np.array([(i, j) for i in range(len(el)) for j in range(i + 1, len(el))
+                      if not set(el[i]) & set(el[j])], np.int64)
+    zero = np.zeros(len(el))
+    g0 = np.zeros(len(pairs))
+    K._pair_gaps(x0, a["elements"], zero, pairs, g0)
+    xc = x0.mean(0)
+    d = x0 - xc
+    mm = d.T @ d
+    minv, axis = np.linalg.pinv(mm), np.linalg.eigh(mm)[1][:, -1]
+    z = d @ axis
+    rng = np.random.default_rng(4)
+    for trial in range(12):
+        amp, lam = rng.uniform(0.1e-6, 1.5e-6), rng.uniform(100e-6, 300e-6)
+        x = x0.copy()
+        x[:, 2] += amp * np.sin(2 * np.pi * x0[:, 2] / lam) + 2e-3 * x0[:, 2]
+        x[:, 0] += 0.5 * amp * np.cos(2 * np.pi * x0[:, 2] / lam)
+        x[:, :2] *= 1 - 5e-4
+        x += rng.normal(size=x.shape) * 0.02e-6 * (trial % 3)
+        n_slab = [1, 3, 8, 20][trial // 3]
+        nd, de = np.zeros(len(x0)), np.zeros(len(el))
+        sigma = K._axial_map_residuals(x, x0, xc, minv, axis, z.min(), np.ptp(z) / n_slab, n_slab, a["elements"],
+                                       nd, de, np.zeros((6, 3)))
+        g = np.zeros(len(pairs))
+        K._pair_gaps(x, a["elements"], zero, pairs, g)
+        assert np.all(g >= sigma * g0 - de[pairs[:, 0]] - de[pairs[:, 1]] - 1e-18), trial
+        at_, b = np.zeros((3, 3)), np.zeros(3)
+        K._lsq_map(x, x0, xc, minv, np.zeros((6, 3)), at_, b)
+        aff = np.zeros(len(x0))
+        K._map_residuals(x, x0, xc, at_, b, a["elements"], aff, np.zeros(len(el)))
+        if n_slab >= 8 and trial % 3 == 0:  # (no jitter: the wave is what the affine map leaves)
+            assert np.median(nd) < 0.5 * np.median(aff), trial

@@ -230,3 +230,72 @@ def test_bundle_scene_with_node_chain_pairing_matches_groups(tmp_path):
     f_g = out["groups"]["final_force_N"]
     f_n = out["node-chain"]["final_force_N"]
     assert f_n == pytest.approx(f_g, rel=0.05)
+
+
+def test_partial_rebuilds_splice_the_entries_of_a_rebuild_from_the_merged_list(monkeypatch):
+    """Fast fibres sweeping through a slowly drifting bundle: the node-chain contact rebuilds
+    partially, building again only the entries of the nodes whose elements' pairs changed. After
+    every step the entries (node, chain), their tracked elements and friction history equal
+    those of entries rebuilt from the merged pair list, their gap bounds are lower bounds of
+    the gaps, and the forces are those of a contact that always rebuilds in full."""
+    import solver.contact as C
+    import solver._kernels.contact as K
+    import solver._kernels.contact_node as KN
+    from tests.solver.test_contact import _fast_fibres_motion, random_bundle
+
+    x0, el = random_bundle(24, 12, seed=6, length=150e-6, spread=14e-6)
+    sys_ = make_system(x0, el)
+    at, _ = _fast_fibres_motion(x0, el, 2, seed=6)
+    cs = []
+    for _ in range(2):
+        c = NodeChainContact(friction=0.3, skin_m=3e-6)
+        c.prepare(sys_, np.full(len(x0), 1e-9))
+        cs.append(c)
+    c, full_only = cs
+    x_prev = x0
+    n_touch = 0
+    for step in range(1, 61):
+        x = at(step)
+        v = (x - x_prev) / 1e-6
+        x_prev = x
+        parts = c.n_partial_rebuilds
+        f = np.zeros_like(x0)
+        c.add_forces(0.0, 1e-6, x, v, f, None)
+        with monkeypatch.context() as m:
+            m.setattr(C, "_PARTIAL_MAX_SHARE", -1.0)  # never partial
+            f_full = np.zeros_like(x0)
+            full_only.add_forces(0.0, 1e-6, x, v, f_full, None)
+        np.testing.assert_allclose(f, f_full, rtol=0, atol=1e-9 * max(np.abs(f_full).max(), 1e-30))
+        n_touch += int((c._e_fn > 0).sum())
+        if c.n_partial_rebuilds > parts:  # the spliced entries against a rebuild from the merged list
+            g = np.zeros(len(c.pairs))
+            K._pair_gaps(c._x_ref, c._el, c._r, c._pairs, g)
+            node, chain, seed, g0 = KN._build_entries(c._pairs, g, c._el, c._chain, c._side_weight, c._node_el)
+            assert np.array_equal(node, c._e_node) and np.array_equal(chain, c._e_chain)
+            assert np.all(c._e_g0 <= g0 + 1e-15)
+            w = c._side_weight[c._node_chain[node], chain] * (c._node_len[node] / c._l_med)
+            assert np.array_equal(w, c._e_w)
+    assert c.n_partial_rebuilds >= 5 and full_only.n_partial_rebuilds == 0 and n_touch > 100
+
+
+def test_partial_pairs_merge_and_mark_the_pairs_that_changed():
+    import solver._kernels.contact_node as KN
+
+    rng = np.random.default_rng(3)
+    n_el = 40
+    for _ in range(30):
+        allp = np.array([(i, j) for i in range(n_el) for j in range(i + 1, n_el)], np.int64)
+        old = allp[rng.random(len(allp)) < 0.2]
+        hot = rng.random(n_el) < 0.2
+        cand = allp[hot[allp[:, 0]] | hot[allp[:, 1]]]
+        new_hot = cand[rng.random(len(cand)) < 0.3]
+        pairs, changed = KN._partial_pairs(old, hot, new_hot)
+        keep = old[~(hot[old[:, 0]] | hot[old[:, 1]])]
+        want = np.array(sorted(set(map(tuple, keep)) | set(map(tuple, new_hot))), np.int64).reshape(-1, 2)
+        assert np.array_equal(pairs, want)
+        old_h = set(map(tuple, old[hot[old[:, 0]] | hot[old[:, 1]]]))
+        diff = old_h ^ set(map(tuple, new_hot))
+        mark = np.zeros(n_el, bool)
+        for i, j in diff:
+            mark[[i, j]] = True
+        assert np.array_equal(changed, mark)
