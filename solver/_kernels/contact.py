@@ -353,6 +353,9 @@ def _axial_map_residuals(x, x_ref, xc, minv, axis, z0, h, n_slab, elements, node
     dg = np.zeros(k1)
     of = np.zeros(k1)
     rhs = np.zeros((k1, 3))
+    slab = np.empty(n, np.int64)  # each node's slab, hat weight and axial coordinate at the build
+    wt = np.empty(n)
+    zr = np.empty(n)
     for q in range(n):
         z = 0.0
         for d in range(3):
@@ -360,6 +363,9 @@ def _axial_map_residuals(x, x_ref, xc, minv, axis, z0, h, n_slab, elements, node
         s = (z - z0) / h
         k = min(max(int(np.floor(s)), 0), n_slab - 1)
         w = min(max(s - k, 0.0), 1.0)
+        slab[q] = k
+        wt[q] = w
+        zr[q] = z
         dg[k] += (1.0 - w) * (1.0 - w)
         dg[k + 1] += w * w
         of[k] += w * (1.0 - w)
@@ -413,17 +419,9 @@ def _axial_map_residuals(x, x_ref, xc, minv, axis, z0, h, n_slab, elements, node
     ev = np.linalg.eigvalsh(f.T @ f)
     sigma = np.sqrt(max(ev[0], 0.0)) * (1.0 - 1e-12) - spread
     # residuals per node, then per element with the chord term
-    slab = np.empty(n, np.int64)
-    zr = np.empty(n)
     for q in range(n):
-        z = 0.0
-        for d in range(3):
-            z += (x_ref[q, d] - xc[d]) * axis[d]
-        s = (z - z0) / h
-        k = min(max(int(np.floor(s)), 0), n_slab - 1)
-        w = min(max(s - k, 0.0), 1.0)
-        slab[q] = k
-        zr[q] = z
+        k = slab[q]
+        w = wt[q]
         r2 = 0.0
         for d in range(3):
             r = (x[q, d] - x_ref[q, d] - b[d] - (x_ref[q, 0] - xc[0]) * at[0, d]

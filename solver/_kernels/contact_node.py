@@ -26,6 +26,30 @@ from .contact import _LB_TOL, _LIVE, _damped_normal, _stick_spring_step
 _MAX_WALK = 8
 
 
+@njit(cache=True, inline="always")
+def _carry_state(old_seg, old_ut, old_slip, old_off, p, new_seg, new_ut, new_slip, new_off, new_live, w):
+    """Entry p's tracked element and friction history into entry w (``_LIVE`` where it holds any)."""
+    new_seg[w] = old_seg[p]
+    new_ut[w, 0] = old_ut[p, 0]
+    new_ut[w, 1] = old_ut[p, 1]
+    new_ut[w, 2] = old_ut[p, 2]
+    new_slip[w] = old_slip[p]
+    new_off[w] = old_off[p]
+    held = old_slip[p] or old_ut[p, 0] != 0.0 or old_ut[p, 1] != 0.0 or old_ut[p, 2] != 0.0
+    new_live[w] = _LIVE if held else 0
+
+
+@njit(cache=True, inline="always")
+def _no_state(new_ut, new_slip, new_off, new_live, w):
+    """Entry w starts without friction history."""
+    new_ut[w, 0] = 0.0
+    new_ut[w, 1] = 0.0
+    new_ut[w, 2] = 0.0
+    new_slip[w] = False
+    new_off[w] = 0.0
+    new_live[w] = 0
+
+
 @njit(cache=True)
 def _build_entries(pairs, g_ref, elements, elem_chain, side_w, node_el):
     """Entries (node, partner chain) of the candidate element pairs.
@@ -146,21 +170,9 @@ def _transfer_entries(old_node, old_chain, old_seg, old_ut, old_slip, old_off,
         while p < n_old and (old_node[p] < a or (old_node[p] == a and old_chain[p] < c)):
             p += 1
         if p < n_old and old_node[p] == a and old_chain[p] == c:
-            new_seg[q] = old_seg[p]
-            new_ut[q, 0] = old_ut[p, 0]
-            new_ut[q, 1] = old_ut[p, 1]
-            new_ut[q, 2] = old_ut[p, 2]
-            new_slip[q] = old_slip[p]
-            new_off[q] = old_off[p]
-            held = (old_slip[p] or old_ut[p, 0] != 0.0 or old_ut[p, 1] != 0.0 or old_ut[p, 2] != 0.0)
-            new_live[q] = _LIVE if held else 0
+            _carry_state(old_seg, old_ut, old_slip, old_off, p, new_seg, new_ut, new_slip, new_off, new_live, q)
         else:
-            new_ut[q, 0] = 0.0
-            new_ut[q, 1] = 0.0
-            new_ut[q, 2] = 0.0
-            new_slip[q] = False
-            new_off[q] = 0.0
-            new_live[q] = 0
+            _no_state(new_ut, new_slip, new_off, new_live, q)
 
 
 @njit(cache=True)
@@ -564,16 +576,9 @@ def _splice_entries(old_node, old_chain, old_seg, old_g0, old_w, old_ut, old_sli
                 rr = chain_r[node_chain[a_o]] + chain_r[c]
                 new_node[w] = a_o
                 new_chain[w] = c
-                new_seg[w] = old_seg[p]
                 new_g0[w] = sigma * (old_g0[p] + rr) - rr - node_disp[a_o] - chain_rho[c]
                 new_w[w] = old_w[p]
-                new_ut[w, 0] = old_ut[p, 0]
-                new_ut[w, 1] = old_ut[p, 1]
-                new_ut[w, 2] = old_ut[p, 2]
-                new_slip[w] = old_slip[p]
-                new_off[w] = old_off[p]
-                held = old_slip[p] or old_ut[p, 0] != 0.0 or old_ut[p, 1] != 0.0 or old_ut[p, 2] != 0.0
-                new_live[w] = _LIVE if held else 0
+                _carry_state(old_seg, old_ut, old_slip, old_off, p, new_seg, new_ut, new_slip, new_off, new_live, w)
                 w += 1
             p += 1  # (an affected node without new entries loses its old ones)
             continue
@@ -591,22 +596,10 @@ def _splice_entries(old_node, old_chain, old_seg, old_g0, old_w, old_ut, old_sli
             new_g0[w] = sub_g0[r]
             new_w[w] = side_w[node_chain[a], c] * (node_len[a] / l_med)
             if q < p_end and old_chain[q] == c:
-                new_seg[w] = old_seg[q]
-                new_ut[w, 0] = old_ut[q, 0]
-                new_ut[w, 1] = old_ut[q, 1]
-                new_ut[w, 2] = old_ut[q, 2]
-                new_slip[w] = old_slip[q]
-                new_off[w] = old_off[q]
-                held = old_slip[q] or old_ut[q, 0] != 0.0 or old_ut[q, 1] != 0.0 or old_ut[q, 2] != 0.0
-                new_live[w] = _LIVE if held else 0
+                _carry_state(old_seg, old_ut, old_slip, old_off, q, new_seg, new_ut, new_slip, new_off, new_live, w)
             else:
                 new_seg[w] = sub_seed[r]
-                new_ut[w, 0] = 0.0
-                new_ut[w, 1] = 0.0
-                new_ut[w, 2] = 0.0
-                new_slip[w] = False
-                new_off[w] = 0.0
-                new_live[w] = 0
+                _no_state(new_ut, new_slip, new_off, new_live, w)
             w += 1
             r += 1
         p = max(p, p_end)
