@@ -109,7 +109,7 @@ _PARTIAL_MARGIN = 0.25
 _PARTIAL_MAX_SHARE = 0.1
 #: slabs of the skin test's fitted map (:func:`solver._kernels.contact._axial_map_residuals`) span about
 #: this many median elements along the axis (3 mm ring-spun yarn at 15 %: 5 leaves median element
-#: residuals of 0.013 um per rebuild interval, 27 of 0.019, one affine map 0.10) ...
+#: residuals of 0.013 um per rebuild interval, 20 of 0.019, one affine map 0.10) ...
 _SLAB_ELEMENTS = 5
 #: ... and are at most this many
 _MAX_SLABS = 4096

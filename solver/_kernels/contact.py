@@ -332,7 +332,8 @@ def _axial_map_residuals(x, x_ref, xc, minv, axis, z0, h, n_slab, elements, node
     leaves (least squares in the hat functions with a small first-difference penalty, so empty
     slabs interpolate). It follows a stretch that is not uniform along the yarn (a strain wave
     of the pulled ends), where one affine map leaves the bulk of the elements with residuals ~5x
-    larger (3 mm ring-spun yarn at 15 %: median 0.10 against 0.02 um per rebuild interval).
+    larger (3 mm ring-spun yarn at 15 %, slabs of five elements: median 0.10 against 0.013 um per
+    rebuild interval).
 
     Bound: for any two points ``phi(P) - phi(Q) = (I + at^T + W axis^T)(P - Q)`` with W the mean
     slope of U between ``Z_Q`` and ``Z_P``, a convex combination of the slab slopes ``W_k``; so
