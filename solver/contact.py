@@ -925,10 +925,15 @@ class BeamContact:
         new_p, new_g = _k._hot_pairs_gaps(x, self._el, self._r, self._skin, self._fibre, self._s_lo, self._s_hi,
                                           self.exclusion_radii, hot, self._par_rebuild)  # (marks oversize hot)
         new, g_ref = _k._merge_partial(self._pairs, hot, new_p, new_g, x, self._el, self._r, self._par_rebuild)
+        self._partial_credits(hot)
+        self._install(new, g_ref, x)
+
+    def _partial_credits(self, hot: np.ndarray) -> None:
+        """The skin credits after a partial search from ``hot`` (with the oversize elements it
+        marked): the margins for the others, ``skin / 2`` for the searched ones."""
         np.minimum(self._margin, 0.5 * self._skin, out=self._credit)
         self._credit[hot] = 0.5 * self._skin
         self.n_partial_rebuilds += 1
-        self._install(new, g_ref, x)
 
     def _install(self, new: np.ndarray, g_ref: np.ndarray, x: np.ndarray) -> None:
         """Make ``new`` (gaps ``g_ref`` at ``x``) the pair list, carrying the friction history over."""

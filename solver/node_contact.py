@@ -163,7 +163,7 @@ class NodeChainContact(BeamContact):
         """
         new_p, new_g = _k._hot_pairs_gaps(x, self._el, self._r, self._skin, self._fibre, self._s_lo, self._s_hi,
                                           self.exclusion_radii, hot, self._par_rebuild)  # (marks oversize hot)
-        pairs, changed = _kn._partial_pairs(self._pairs, hot, new_p)
+        pairs, changed, _ = _k._merge_pairs(self._pairs, hot, new_p)
         node_aff, touch = _kn._affected_nodes(changed, self._el, self._node_el)
         sub = _kn._pairs_touching(pairs, touch)
         g_sub = np.empty(sub.shape[0])
@@ -179,9 +179,7 @@ class NodeChainContact(BeamContact):
                             self._off, s_node, s_chain, s_seed, s_g0, node_aff, self._node_chain, self._chain_r,
                             self._node_disp, self._rho, self._sigma, self._side_weight, self._node_len,
                             self._l_med, node, chain, seg, g0, w, ut, slip, off, live)
-        np.minimum(self._margin, 0.5 * self._skin, out=self._credit)
-        self._credit[hot] = 0.5 * self._skin
-        self.n_partial_rebuilds += 1
+        self._partial_credits(hot)
         self._pairs = pairs
         self._g_ref = np.zeros(0)  # (the kept pairs' gaps are not kept: only the entries use them)
         self._adopt(node, chain, seg, g0, w, ut, slip, off, live, x)

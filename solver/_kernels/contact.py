@@ -255,12 +255,18 @@ def _displacement_moments(x, x_ref, xc, out, cross):
 
 
 @njit(cache=True, inline="always")
+def _affine_residual(x, x_ref, xc, at, b, q, d):
+    """Component d of node q's residual ``u - (x_ref - xc) at - b`` for the map (at, b) [m]."""
+    return (x[q, d] - x_ref[q, d] - b[d] - (x_ref[q, 0] - xc[0]) * at[0, d]
+            - (x_ref[q, 1] - xc[1]) * at[1, d] - (x_ref[q, 2] - xc[2]) * at[2, d])
+
+
+@njit(cache=True, inline="always")
 def _residual2(x, x_ref, xc, at, b, q):
     """Squared residual ``|u - (x_ref - xc) at - b|^2`` of node q for the map (at, b)."""
     r2 = 0.0
     for d in range(3):
-        r = (x[q, d] - x_ref[q, d] - b[d] - (x_ref[q, 0] - xc[0]) * at[0, d]
-             - (x_ref[q, 1] - xc[1]) * at[1, d] - (x_ref[q, 2] - xc[2]) * at[2, d])
+        r = _affine_residual(x, x_ref, xc, at, b, q, d)
         r2 += r * r
     return r2
 
@@ -371,8 +377,7 @@ def _axial_map_residuals(x, x_ref, xc, minv, axis, z0, h, n_slab, elements, node
         dg[k + 1] += w * w
         of[k] += w * (1.0 - w)
         for d in range(3):
-            r = (x[q, d] - x_ref[q, d] - b[d] - (x_ref[q, 0] - xc[0]) * at[0, d]
-                 - (x_ref[q, 1] - xc[1]) * at[1, d] - (x_ref[q, 2] - xc[2]) * at[2, d])
+            r = _affine_residual(x, x_ref, xc, at, b, q, d)
             rhs[k, d] += (1.0 - w) * r
             rhs[k + 1, d] += w * r
     lam = 1e-3 * max(n / k1, 1.0)  # first-difference penalty: lam (U_k+1 - U_k)^2
@@ -425,9 +430,7 @@ def _axial_map_residuals(x, x_ref, xc, minv, axis, z0, h, n_slab, elements, node
         w = wt[q]
         r2 = 0.0
         for d in range(3):
-            r = (x[q, d] - x_ref[q, d] - b[d] - (x_ref[q, 0] - xc[0]) * at[0, d]
-                 - (x_ref[q, 1] - xc[1]) * at[1, d] - (x_ref[q, 2] - xc[2]) * at[2, d]
-                 - (1.0 - w) * u_k[k, d] - w * u_k[k + 1, d])
+            r = _affine_residual(x, x_ref, xc, at, b, q, d) - (1.0 - w) * u_k[k, d] - w * u_k[k + 1, d]
             r2 += r * r
         node_disp[q] = np.sqrt(r2)
     for e in range(elements.shape[0]):
@@ -591,44 +594,85 @@ def _credit_margins(credit, radius, disp_el, sigma, out):
 
 
 @njit(cache=True)
-def _merge_partial(old_pairs, hot, hot_pairs, hot_gaps, x, elements, radius, parallel=False):
-    """The pair list after a partial build: the old pairs between two elements not ``hot`` (gaps
-    now, as :func:`_pair_gaps`) and the searched pairs of the hot ones (``hot_pairs``, their gaps),
-    merged in lexicographic order: ``(pairs (P, 2), gaps (P,))``."""
+def _merge_pairs(old_pairs, hot, hot_pairs):
+    """The pair list after a partial rebuild and the elements whose pairs changed.
+
+    ``old_pairs`` (P, 2) and ``hot_pairs`` (the search's pairs of the ``hot`` elements) sorted
+    lexicographically. Returns ``(pairs, changed, src)``: the old pairs of two elements not hot
+    merged in order with the hot pairs; (E,) bool — both elements of every pair in one list and
+    not the other (a pair that left or joined; most of a hot element's pairs stay); and for each
+    merged pair its row in ``hot_pairs``, or -1 for a kept old pair.
+    """
+    changed = np.zeros(hot.shape[0], np.bool_)
     n_old = old_pairs.shape[0]
-    keep = np.empty(n_old, np.int64)
+    n_hot = hot_pairs.shape[0]
     n_keep = 0
     for k in range(n_old):
-        if not hot[old_pairs[k, 0]] and not hot[old_pairs[k, 1]]:
-            keep[n_keep] = k
+        if not (hot[old_pairs[k, 0]] or hot[old_pairs[k, 1]]):
+            n_keep += 1
+    out = np.empty((n_keep + n_hot, 2), np.int64)
+    src = np.empty(n_keep + n_hot, np.int64)
+    a = 0
+    b = 0
+    r = 0
+    while a < n_old or b < n_hot:
+        same = b < n_hot and a < n_old and old_pairs[a, 0] == hot_pairs[b, 0] and old_pairs[a, 1] == hot_pairs[b, 1]
+        if not same and (b >= n_hot or (a < n_old and (old_pairs[a, 0] < hot_pairs[b, 0] or (
+                old_pairs[a, 0] == hot_pairs[b, 0] and old_pairs[a, 1] < hot_pairs[b, 1])))):
+            i = old_pairs[a, 0]
+            j = old_pairs[a, 1]
+            if hot[i] or hot[j]:  # left the list
+                changed[i] = True
+                changed[j] = True
+            else:
+                out[r, 0] = i
+                out[r, 1] = j
+                src[r] = -1
+                r += 1
+            a += 1
+            continue
+        if same:  # in both lists
+            a += 1
+        else:  # joined the list
+            changed[hot_pairs[b, 0]] = True
+            changed[hot_pairs[b, 1]] = True
+        out[r, 0] = hot_pairs[b, 0]
+        out[r, 1] = hot_pairs[b, 1]
+        src[r] = b
+        r += 1
+        b += 1
+    return out, changed, src
+
+
+@njit(cache=True)
+def _merge_partial(old_pairs, hot, hot_pairs, hot_gaps, x, elements, radius, parallel=False):
+    """The pair list after a partial build (:func:`_merge_pairs`) with its gaps: the kept old
+    pairs' now (as :func:`_pair_gaps`), the searched pairs' ``hot_gaps``: ``(pairs (P, 2), gaps (P,))``."""
+    out, _, src = _merge_pairs(old_pairs, hot, hot_pairs)
+    n_keep = 0
+    for r in range(src.shape[0]):
+        if src[r] < 0:
             n_keep += 1
     kept = np.empty((n_keep, 2), np.int64)
-    for q in range(n_keep):
-        kept[q, 0] = old_pairs[keep[q], 0]
-        kept[q, 1] = old_pairs[keep[q], 1]
+    m = 0
+    for r in range(src.shape[0]):
+        if src[r] < 0:
+            kept[m, 0] = out[r, 0]
+            kept[m, 1] = out[r, 1]
+            m += 1
     g_kept = np.empty(n_keep)
     if parallel:
         _pair_gaps_par(x, elements, radius, kept, g_kept)
     else:
         _pair_gaps(x, elements, radius, kept, g_kept)
-    n_hot = hot_pairs.shape[0]
-    out = np.empty((n_keep + n_hot, 2), np.int64)
-    gaps = np.empty(n_keep + n_hot)
-    a = 0
-    b = 0
-    for r in range(n_keep + n_hot):
-        take_a = b >= n_hot or (a < n_keep and (kept[a, 0] < hot_pairs[b, 0] or (
-            kept[a, 0] == hot_pairs[b, 0] and kept[a, 1] < hot_pairs[b, 1])))
-        if take_a:
-            out[r, 0] = kept[a, 0]
-            out[r, 1] = kept[a, 1]
-            gaps[r] = g_kept[a]
-            a += 1
+    gaps = np.empty(src.shape[0])
+    m = 0
+    for r in range(src.shape[0]):
+        if src[r] < 0:
+            gaps[r] = g_kept[m]
+            m += 1
         else:
-            out[r, 0] = hot_pairs[b, 0]
-            out[r, 1] = hot_pairs[b, 1]
-            gaps[r] = hot_gaps[b]
-            b += 1
+            gaps[r] = hot_gaps[src[r]]
     return out, gaps
 
 

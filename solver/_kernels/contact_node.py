@@ -458,58 +458,10 @@ def _entry_magnitudes(elements, e_node, e_seg, e_t, e_fn, e_ft, out_fn, out_ft):
 
 
 @njit(cache=True)
-def _partial_pairs(old_pairs, hot, hot_pairs):
-    """The pair list after a partial rebuild and the elements whose pairs changed.
-
-    ``old_pairs`` (P, 2) and ``hot_pairs`` (the search's pairs of the ``hot`` elements) sorted
-    lexicographically. Returns ``(pairs, changed)``: the old pairs of two elements not hot merged
-    in order with the hot pairs, and (E,) bool — both elements of every pair in one list and not
-    the other (a pair that left or joined; most of a hot element's pairs stay).
-    """
-    changed = np.zeros(hot.shape[0], np.bool_)
-    n_old = old_pairs.shape[0]
-    n_hot = hot_pairs.shape[0]
-    n_keep = 0
-    for k in range(n_old):
-        if not (hot[old_pairs[k, 0]] or hot[old_pairs[k, 1]]):
-            n_keep += 1
-    out = np.empty((n_keep + n_hot, 2), np.int64)
-    a = 0
-    b = 0
-    r = 0
-    while a < n_old or b < n_hot:
-        if b < n_hot and a < n_old and old_pairs[a, 0] == hot_pairs[b, 0] and old_pairs[a, 1] == hot_pairs[b, 1]:
-            out[r, 0] = hot_pairs[b, 0]  # (in both lists)
-            out[r, 1] = hot_pairs[b, 1]
-            r += 1
-            a += 1
-            b += 1
-        elif b >= n_hot or (a < n_old and (old_pairs[a, 0] < hot_pairs[b, 0] or (
-                old_pairs[a, 0] == hot_pairs[b, 0] and old_pairs[a, 1] < hot_pairs[b, 1]))):
-            i = old_pairs[a, 0]
-            j = old_pairs[a, 1]
-            if hot[i] or hot[j]:  # left the list
-                changed[i] = True
-                changed[j] = True
-            else:
-                out[r, 0] = i
-                out[r, 1] = j
-                r += 1
-            a += 1
-        else:  # joined the list
-            changed[hot_pairs[b, 0]] = True
-            changed[hot_pairs[b, 1]] = True
-            out[r, 0] = hot_pairs[b, 0]
-            out[r, 1] = hot_pairs[b, 1]
-            r += 1
-            b += 1
-    return out, changed
-
-
-@njit(cache=True)
 def _affected_nodes(affected, elements, node_el):
-    """The nodes of the ``affected`` elements (those whose pairs changed) (N,) bool, and the elements of those nodes (E,)
-    bool: the pairs an affected node's entries come from all have one of these elements."""
+    """The nodes of the ``affected`` elements (those whose pairs changed) (N,) bool, and the
+    elements of those nodes (E,) bool: the pairs an affected node's entries come from all have
+    one of these elements."""
     n_nodes = node_el.shape[0]
     node_aff = np.zeros(n_nodes, np.bool_)
     for e in range(elements.shape[0]):
@@ -550,12 +502,12 @@ def _splice_entries(old_node, old_chain, old_seg, old_g0, old_w, old_ut, old_sli
                     new_node, new_chain, new_seg, new_g0, new_w, new_ut, new_slip, new_off, new_live):
     """The entries after a partial rebuild: the old entries of the nodes not affected (state
     kept, the gap bound ``g0`` moved to the build at ``x``: ``sigma (g0 + R) - R - rho_a -
-    rho_B`` as in :func:`_entry_forces`) merged in (node, chain) order with the entries built again for the affected nodes
-    (``sub_*``, from :func:`_build_entries` on the pairs those come from; entries of other nodes
-    in it are passed over), which take the tracked element and friction history of an old entry
-    of the same node and chain (as :func:`_transfer_entries`). ``new_*`` are sized by the caller
-    (the kept old entries plus the affected nodes' new ones); ``new_live`` gets ``_LIVE`` where
-    history is held. Returns the number written.
+    rho_B`` as in :func:`_entry_forces`) merged in (node, chain) order with the entries built
+    again for the affected nodes (``sub_*``, from :func:`_build_entries` on the pairs those come
+    from; entries of other nodes in it are passed over), which take the tracked element and
+    friction history of an old entry of the same node and chain (as :func:`_transfer_entries`).
+    ``new_*`` are sized by the caller (the kept old entries plus the affected nodes' new ones);
+    ``new_live`` gets ``_LIVE`` where history is held. Returns the number written.
     """
     n_old = old_node.shape[0]
     n_sub = sub_node.shape[0]

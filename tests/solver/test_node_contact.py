@@ -279,7 +279,7 @@ def test_partial_rebuilds_splice_the_entries_of_a_rebuild_from_the_merged_list(m
 
 
 def test_partial_pairs_merge_and_mark_the_pairs_that_changed():
-    import solver._kernels.contact_node as KN
+    import solver._kernels.contact as K
 
     rng = np.random.default_rng(3)
     n_el = 40
@@ -289,7 +289,7 @@ def test_partial_pairs_merge_and_mark_the_pairs_that_changed():
         hot = rng.random(n_el) < 0.2
         cand = allp[hot[allp[:, 0]] | hot[allp[:, 1]]]
         new_hot = cand[rng.random(len(cand)) < 0.3]
-        pairs, changed = KN._partial_pairs(old, hot, new_hot)
+        pairs, changed, _ = K._merge_pairs(old, hot, new_hot)
         keep = old[~(hot[old[:, 0]] | hot[old[:, 1]])]
         want = np.array(sorted(set(map(tuple, keep)) | set(map(tuple, new_hot))), np.int64).reshape(-1, 2)
         assert np.array_equal(pairs, want)
