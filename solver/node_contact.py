@@ -20,7 +20,11 @@ Model
   (half the lengths of its elements over the median length): the same stiffness per unit
   length as the group pairing, with a fibre end carrying half a node's.
 * Step: each node's own, ``sqrt(m / (8 w k))`` (:meth:`NodeChainContact.stable_dt`): a fibre
-  end (half the stiffness, half the mass) does not shorten it.
+  end (half the stiffness, half the mass) does not shorten it. With the default penalty the
+  weight also carries ``(min(r_A, r_B) / r_median)^2`` between chains A and B (the penalty
+  ``0.25 E1 π r² / L`` of the thinner fibre), so a thin fibre's lighter nodes get a softer
+  spring and do not shorten it either (the ring-spun yarn, radii 4.25-5.75 μm: the contact's
+  step rose from 0.85 to 1.00 of the beams'); an explicit ``stiffness_N_m`` is the same for all.
 * Normal penalty and damping, the Coulomb stick spring per entry (carried while the entry
   stays in the list) and the energy bookkeeping are those of :class:`BeamContact`; the
   friction acts between the node and the nearest point.
@@ -98,6 +102,13 @@ class NodeChainContact(BeamContact):
         self._chain_r[self._chain] = self._r  # (one contact radius per chain: contact_radius="fibre")
         if self.contact_radius != "fibre":
             raise _input_error('the node-chain contact needs contact_radius="fibre" (one radius per chain)')
+        if self._k_user is None and self._r.size:
+            # the default penalty per fibre size: times (min(r_A, r_B) / r_median)^2 between chains
+            # A and B, so a node's stiffness scales as its mass and the thinnest fibre does not set
+            # the step (``stable_dt``); the same penalty where all fibres have one radius
+            r_med = float(np.median(a["radius"]))
+            rc = self._chain_r
+            self._side_weight = self._side_weight * (np.minimum(rc[:, None], rc[None, :]) / r_med) ** 2
         # the element across each end node, in the same chain (-1: a chain end or a branch)
         ent_node = el.ravel()
         order = np.argsort(ent_node, kind="stable")

@@ -79,6 +79,41 @@ def test_force_is_the_gradient_of_the_node_to_polyline_energy():
             assert fd == pytest.approx(f[k, d], abs=1e-5 * np.abs(f).max())
 
 
+def test_default_penalty_follows_the_thinner_fibre_and_keeps_the_step():
+    """Chains of radius R and 0.8 R (masses as r^2): each entry's spring is the default penalty
+    times (min r / median r)^2, so the thin chain's light nodes set no shorter step than with
+    one radius; an explicit stiffness stays the same for all."""
+    x0, el, rest = wavy_pair(sep=8.5e-6)
+    r_el = np.r_[np.full(20, R), np.full(20, 0.8 * R)]
+    m_node = np.r_[np.full(21, 1e-9), np.full(21, 0.64e-9)]
+    sys_mixed = SimpleNamespace(x0=x0, elements=el, radius_m=r_el, element_fibre=None, rest_length_m=rest,
+                                material=SimpleNamespace(E1_Pa=7.02e9))
+    c = NodeChainContact(friction=0.0, damping_ratio=0.0)
+    c.prepare(sys_mixed, m_node)
+    assert c.initial_overclosures["count"] > 10
+    c.add_forces(0.0, 1e-9, x0, np.zeros_like(x0), np.zeros_like(x0), None)
+    share = np.zeros(len(x0))
+    np.add.at(share, el[:, 0], 0.5 * rest)
+    np.add.at(share, el[:, 1], 0.5 * rest)
+    share /= np.median(rest)
+    e = 0.0
+    for a in range(len(x0)):
+        other = el[20:] if a <= 20 else el[:20]
+        d = min(np.linalg.norm(x0[a] - x0[b0] - np.clip((x0[a] - x0[b0]) @ (x0[b1] - x0[b0])
+                                                       / np.sum((x0[b1] - x0[b0]) ** 2), 0, 1) * (x0[b1] - x0[b0]))
+                for b0, b1 in other)
+        g = d - 1.8 * R
+        if g < 0:
+            e += 0.5 * 0.5 * share[a] * (0.8 / 0.9) ** 2 * c.stiffness_N_m * g * g
+    assert c.energies()["contact_elastic_J"] == pytest.approx(e, rel=1e-12)
+    uniform = NodeChainContact(friction=0.0, damping_ratio=0.0)
+    uniform.prepare(make_system(x0, el, rest), np.full(len(x0), 1e-9))
+    assert c.stable_dt() == pytest.approx(uniform.stable_dt(), rel=1e-12)
+    explicit = NodeChainContact(friction=0.0, damping_ratio=0.0, stiffness_N_m=c.stiffness_N_m)
+    explicit.prepare(sys_mixed, m_node)  # one spring for all: the thin chain's nodes set the step
+    assert explicit.stable_dt() == pytest.approx(math.sqrt(0.64 / 0.81) * uniform.stable_dt(), rel=1e-12)
+
+
 def test_entries_hold_every_node_and_partner_chain_in_contact():
     x0, el, rest = wavy_pair(sep=8.5e-6)
     c = NodeChainContact(friction=0.0)
