@@ -289,7 +289,7 @@ class NodeChainContact(BeamContact):
     def stable_dt(self) -> float:
         """Stable step of the penalty springs [s]: ``sqrt(min over nodes of m / (8 w max(k_n, k_t)))``,
         ``w`` the node's largest entry weight (1/2 times its share of the median element length
-        between similar chains).
+        between similar chains, times ``(min(r_A, r_B) / r_median)^2`` with the default penalty).
 
         For a node of weight 1/2 that is the group pairing's ``sqrt(m / (4 k))`` with the node's own
         mass. A fibre end carries half a node's stiffness with half its mass, so it does not set a

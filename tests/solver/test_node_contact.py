@@ -29,9 +29,9 @@ def wavy_pair(n=20, sep=9.5e-6):
     return x0, el, rest
 
 
-def polyline_energy(x, el, rest, kn, n_chain_nodes):
-    """Brute force: sum over nodes and the other chain of (w kn / 2) min(d - 2R, 0)^2, w = 1/2 times
-    the node's share of the median element length (both chains alike)."""
+def polyline_energy(x, el, rest, kn, n_chain_nodes, radii=(R, R), factor=1.0):
+    """Brute force: sum over nodes and the other chain of (w kn / 2) min(d - r_0 - r_1, 0)^2, w =
+    ``factor`` / 2 times the node's share of the median element length (both chains alike)."""
     chain = np.r_[np.zeros(n_chain_nodes, int), np.ones(n_chain_nodes, int)]
     share = np.zeros(len(x))
     np.add.at(share, el[:, 0], 0.5 * rest)
@@ -46,14 +46,14 @@ def polyline_energy(x, el, rest, kn, n_chain_nodes):
             u = x[b1] - x[b0]
             t = np.clip((x[a] - x[b0]) @ u / (u @ u), 0, 1)
             d = min(d, np.linalg.norm(x[a] - x[b0] - t * u))
-        g = d - 2 * R
+        g = d - radii[0] - radii[1]
         if g < 0:
-            e += 0.25 * share[a] * kn * g * g
+            e += 0.25 * factor * share[a] * kn * g * g
     return e
 
 
-def make_system(x0, el, rest=None):
-    return SimpleNamespace(x0=x0, elements=el, radius_m=R, element_fibre=None, rest_length_m=rest,
+def make_system(x0, el, rest=None, radius=R):
+    return SimpleNamespace(x0=x0, elements=el, radius_m=radius, element_fibre=None, rest_length_m=rest,
                            material=SimpleNamespace(E1_Pa=7.02e9))
 
 
@@ -86,25 +86,12 @@ def test_default_penalty_follows_the_thinner_fibre_and_keeps_the_step():
     x0, el, rest = wavy_pair(sep=8.5e-6)
     r_el = np.r_[np.full(20, R), np.full(20, 0.8 * R)]
     m_node = np.r_[np.full(21, 1e-9), np.full(21, 0.64e-9)]
-    sys_mixed = SimpleNamespace(x0=x0, elements=el, radius_m=r_el, element_fibre=None, rest_length_m=rest,
-                                material=SimpleNamespace(E1_Pa=7.02e9))
+    sys_mixed = make_system(x0, el, rest, radius=r_el)
     c = NodeChainContact(friction=0.0, damping_ratio=0.0)
     c.prepare(sys_mixed, m_node)
     assert c.initial_overclosures["count"] > 10
     c.add_forces(0.0, 1e-9, x0, np.zeros_like(x0), np.zeros_like(x0), None)
-    share = np.zeros(len(x0))
-    np.add.at(share, el[:, 0], 0.5 * rest)
-    np.add.at(share, el[:, 1], 0.5 * rest)
-    share /= np.median(rest)
-    e = 0.0
-    for a in range(len(x0)):
-        other = el[20:] if a <= 20 else el[:20]
-        d = min(np.linalg.norm(x0[a] - x0[b0] - np.clip((x0[a] - x0[b0]) @ (x0[b1] - x0[b0])
-                                                       / np.sum((x0[b1] - x0[b0]) ** 2), 0, 1) * (x0[b1] - x0[b0]))
-                for b0, b1 in other)
-        g = d - 1.8 * R
-        if g < 0:
-            e += 0.5 * 0.5 * share[a] * (0.8 / 0.9) ** 2 * c.stiffness_N_m * g * g
+    e = polyline_energy(x0, el, rest, c.stiffness_N_m, 21, radii=(R, 0.8 * R), factor=(0.8 / 0.9) ** 2)
     assert c.energies()["contact_elastic_J"] == pytest.approx(e, rel=1e-12)
     uniform = NodeChainContact(friction=0.0, damping_ratio=0.0)
     uniform.prepare(make_system(x0, el, rest), np.full(len(x0), 1e-9))
