@@ -23,8 +23,9 @@ Model
   end (half the stiffness, half the mass) does not shorten it. With the default penalty the
   weight also carries ``(min(r_A, r_B) / r_median)^2`` between chains A and B (the penalty
   ``0.25 E1 π r² / L`` of the thinner fibre), so a thin fibre's lighter nodes get a softer
-  spring and do not shorten it either (the ring-spun yarn, radii 4.25-5.75 μm: the contact's
-  step rose from 0.85 to 1.00 of the beams'); an explicit ``stiffness_N_m`` is the same for all.
+  spring and do not shorten it either (the ring-spun yarn, radii 4.25-5.75 μm, 3 mm: the
+  contact's step rose from 0.91 to 1.07 of the beams'); an explicit ``stiffness_N_m`` is the
+  same for all.
 * Normal penalty and damping, the Coulomb stick spring per entry (carried while the entry
   stays in the list) and the energy bookkeeping are those of :class:`BeamContact`; the
   friction acts between the node and the nearest point.
