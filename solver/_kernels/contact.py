@@ -703,6 +703,30 @@ def _brute_force_pairs(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_
     return res
 
 
+@njit(cache=True, inline="always")
+def _carry_history(old_ut, old_slip, old_off, p, new_ut, new_slip, new_off, new_live, w):
+    """Row p's friction history (stick spring, slip, overclosure offset) into row w, ``_LIVE``
+    where it holds any (a pair of a rebuilt list, or an entry of the node-chain contact)."""
+    new_ut[w, 0] = old_ut[p, 0]
+    new_ut[w, 1] = old_ut[p, 1]
+    new_ut[w, 2] = old_ut[p, 2]
+    new_slip[w] = old_slip[p]
+    new_off[w] = old_off[p]
+    held = old_slip[p] or old_ut[p, 0] != 0.0 or old_ut[p, 1] != 0.0 or old_ut[p, 2] != 0.0
+    new_live[w] = _LIVE if held else 0
+
+
+@njit(cache=True, inline="always")
+def _no_history(new_ut, new_slip, new_off, new_live, w):
+    """Row w starts without friction history."""
+    new_ut[w, 0] = 0.0
+    new_ut[w, 1] = 0.0
+    new_ut[w, 2] = 0.0
+    new_slip[w] = False
+    new_off[w] = 0.0
+    new_live[w] = 0
+
+
 @njit(cache=True)
 def _transfer_history(old_pairs, new_pairs, n_el, old_ut, old_slip, old_off, new_ut, new_slip, new_off, new_live):
     """Carry friction history (and overclosure offsets) over to a rebuilt pair list.
@@ -719,20 +743,9 @@ def _transfer_history(old_pairs, new_pairs, n_el, old_ut, old_slip, old_off, new
         while q < n_old and old_pairs[q, 0] * n_el + old_pairs[q, 1] < key:
             q += 1
         if q < n_old and old_pairs[q, 0] * n_el + old_pairs[q, 1] == key:
-            new_ut[k, 0] = old_ut[q, 0]
-            new_ut[k, 1] = old_ut[q, 1]
-            new_ut[k, 2] = old_ut[q, 2]
-            new_slip[k] = old_slip[q]
-            new_off[k] = old_off[q]
-            held = old_slip[q] or old_ut[q, 0] != 0.0 or old_ut[q, 1] != 0.0 or old_ut[q, 2] != 0.0
-            new_live[k] = _LIVE if held else 0
+            _carry_history(old_ut, old_slip, old_off, q, new_ut, new_slip, new_off, new_live, k)
         else:
-            new_ut[k, 0] = 0.0
-            new_ut[k, 1] = 0.0
-            new_ut[k, 2] = 0.0
-            new_slip[k] = False
-            new_off[k] = 0.0
-            new_live[k] = 0
+            _no_history(new_ut, new_slip, new_off, new_live, k)
 
 
 _SM_CUT = 6.0  # soft group minimum: pairs with shares below exp(-6) of the deepest pair's drop out (12: the same energy balance, 1.2x the pair cost)

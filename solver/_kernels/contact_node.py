@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit, prange  # noqa: F401  (prange: serial range in the serial kernels)
 
 from ._twin import parallel_twin
-from .contact import _LB_TOL, _LIVE, _damped_normal, _stick_spring_step
+from .contact import _LB_TOL, _LIVE, _carry_history, _damped_normal, _no_history, _stick_spring_step
 
 #: steps of the walk along the partner chain per entry and call (the nearest point moves by far
 #: less than an element per step; a walk cut short goes on from there at the next step)
@@ -30,24 +30,7 @@ _MAX_WALK = 8
 def _carry_state(old_seg, old_ut, old_slip, old_off, p, new_seg, new_ut, new_slip, new_off, new_live, w):
     """Entry p's tracked element and friction history into entry w (``_LIVE`` where it holds any)."""
     new_seg[w] = old_seg[p]
-    new_ut[w, 0] = old_ut[p, 0]
-    new_ut[w, 1] = old_ut[p, 1]
-    new_ut[w, 2] = old_ut[p, 2]
-    new_slip[w] = old_slip[p]
-    new_off[w] = old_off[p]
-    held = old_slip[p] or old_ut[p, 0] != 0.0 or old_ut[p, 1] != 0.0 or old_ut[p, 2] != 0.0
-    new_live[w] = _LIVE if held else 0
-
-
-@njit(cache=True, inline="always")
-def _no_state(new_ut, new_slip, new_off, new_live, w):
-    """Entry w starts without friction history."""
-    new_ut[w, 0] = 0.0
-    new_ut[w, 1] = 0.0
-    new_ut[w, 2] = 0.0
-    new_slip[w] = False
-    new_off[w] = 0.0
-    new_live[w] = 0
+    _carry_history(old_ut, old_slip, old_off, p, new_ut, new_slip, new_off, new_live, w)
 
 
 @njit(cache=True)
@@ -172,7 +155,7 @@ def _transfer_entries(old_node, old_chain, old_seg, old_ut, old_slip, old_off,
         if p < n_old and old_node[p] == a and old_chain[p] == c:
             _carry_state(old_seg, old_ut, old_slip, old_off, p, new_seg, new_ut, new_slip, new_off, new_live, q)
         else:
-            _no_state(new_ut, new_slip, new_off, new_live, q)
+            _no_history(new_ut, new_slip, new_off, new_live, q)
 
 
 @njit(cache=True)
@@ -551,7 +534,7 @@ def _splice_entries(old_node, old_chain, old_seg, old_g0, old_w, old_ut, old_sli
                 _carry_state(old_seg, old_ut, old_slip, old_off, q, new_seg, new_ut, new_slip, new_off, new_live, w)
             else:
                 new_seg[w] = sub_seed[r]
-                _no_state(new_ut, new_slip, new_off, new_live, w)
+                _no_history(new_ut, new_slip, new_off, new_live, w)
             w += 1
             r += 1
         p = max(p, p_end)
