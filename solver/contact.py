@@ -823,6 +823,12 @@ class BeamContact:
             raise _input_error(f"state 'credit' has shape {credit.shape}, expected {self._credit.shape}")
         self._credit[:] = credit
 
+    @property
+    def uses_threads(self) -> bool:
+        """Whether the contact kernels run on numba threads (set by :meth:`prepare`): a
+        :class:`~solver.integrate.Simulation` with ``parallel=None`` then runs the beams on them too."""
+        return bool(getattr(self, "_par", False))
+
     # ------------------------------------------------------------------ internals
     @property
     def n_pairs(self) -> int:

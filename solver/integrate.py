@@ -91,13 +91,16 @@ GUARD_LEVEL = 0.6
 GUARD_FACTOR = 0.85
 GUARD_FLOOR = 0.5
 #: element count from which the kernels run in parallel threads (numba prange) by default,
-#: for systems of independent fibres only (no shared node, no reference point, no force
-#: provider): those run over the threads for whole blocks of steps (one barrier per
-#: ``check_every`` steps). benchmarks/bench_solver.py on 2 idle cores (load 1.1): parallel/serial
-#: wall 1.69 at 1e3, 1.95 at 1e4, 1.90 at 1e5, 2.12 at 1e6 elements. Coupled systems (reference
-#: points, contact) would need three thread barriers per step: a 3 mm ring-spun yarn (57,537
-#: elements, reference points and contact) took 24 ms CPU per step of beams in parallel against
-#: 3.5 ms serial (wall/CPU 0.76), so they run serial unless ``parallel=True`` forces the threads.
+#: for systems of independent fibres (no shared node, no reference point, no force provider):
+#: those run over the threads for whole blocks of steps (one barrier per ``check_every``
+#: steps). benchmarks/bench_solver.py on 2 idle cores (load 1.1): parallel/serial wall 1.69 at
+#: 1e3, 1.95 at 1e4, 1.90 at 1e5, 2.12 at 1e6 elements. Coupled systems need three thread
+#: barriers per step; with serial contact the beams stay serial (3 mm ring-spun yarn, 57,537
+#: elements: 24 ms CPU per step of beams in parallel against 3.5 ms serial), but where a
+#: provider runs its kernels on the threads (``uses_threads``: the contact from its own
+#: threshold) the beams join them: ring-spun yarn at 8 % strain, wall per step serial/threaded
+#: beams (three interleaved rounds each) 2.1-2.7 / 1.9-3.0 ms at 0.25 mm, 10-15 / 10-13 ms at
+#: 1 mm, 24.6-32.5 / 22.0-27.4 ms at 3 mm; 15 mm at 1 %: 128-168 / 106-136 ms.
 PARALLEL_MIN_ELEMENTS = 2_000
 
 
@@ -149,8 +152,10 @@ class Simulation:
     check_every : int
         Steps between checks (stable step, energy balance, NaN).
     parallel : bool, optional
-        Run the kernels on numba threads; default: for independent fibres (no reference point,
-        no force provider) from ``PARALLEL_MIN_ELEMENTS`` elements, otherwise serial.
+        Run the kernels on numba threads; default: from ``PARALLEL_MIN_ELEMENTS`` elements, for
+        independent fibres (no reference point, no force provider) or where a force provider runs
+        its own kernels on the threads (``uses_threads``, e.g. contact of a large model);
+        otherwise serial.
     dt_s : float, optional
         Force this time step (no stable-step control; the checks still watch the run).
     max_kinetic_ratio : float, optional
@@ -269,10 +274,12 @@ class Simulation:
         self._python_steps = bool(self.providers) or self._has_python_amp
         self._prov_keys = None  # providers' energy keys (filled on the first check)
         independent = not self._python_steps and not self._rps
-        if parallel is None:  # threads only where they were measured to pay: independent fibres
-            self._par = independent and E >= PARALLEL_MIN_ELEMENTS
+        if parallel is None:  # threads only where they were measured to pay: independent fibres,
+            # or a coupled model whose providers run their kernels on the threads anyway
+            threaded = any(getattr(p, "uses_threads", False) for p in self.providers)
+            self._par = E >= PARALLEL_MIN_ELEMENTS and (independent or threaded)
         self._parts = self._setup_parts() if self._par and independent else None
-        if parallel is None and self._parts is None:
+        if parallel is None and independent and self._parts is None:
             self._par = False
         # prescribed motion (a moving reference point): the quasi-static damping then acts on the
         # velocity relative to its low-pass filtered value; with loads only it is plain mass damping

@@ -274,6 +274,33 @@ def test_default_threads_only_for_independent_fibres():
     assert not Simulation(small, bcs=[FixedNodes([0])])._par
 
 
+def test_beams_take_the_threads_of_a_threaded_contact_and_give_the_serial_run():
+    # a coupled model whose contact runs on numba threads runs its beams on them too (measured
+    # to pay: 3 and 15 mm ring-spun yarns ~10 % less wall per step); the trajectory is the same
+    from solver.contact import BeamContact
+    from solver.integrate import PARALLEL_MIN_ELEMENTS
+
+    nf = 4
+    ne = PARALLEL_MIN_ELEMENTS // nf
+    x = np.zeros((nf, ne + 1, 3))
+    x[:, :, 0] = np.arange(nf)[:, None] * 1.9 * R  # neighbours overlap by 0.1 R
+    x[:, :, 2] = np.linspace(0.0, ne * 1.5e-5, ne + 1)[None, :]
+    base = (np.arange(nf) * (ne + 1))[:, None]
+    e0 = (base + np.arange(ne)[None, :]).ravel()
+    s = BeamSystem.from_arrays(x.reshape(-1, 3), np.c_[e0, e0 + 1], R, MAT)
+    runs = []
+    for threads in (True, False):  # the beams follow the contact (parallel=None)
+        c = BeamContact(friction=0.3, parallel=threads)
+        sim = Simulation(s, bcs=[ReferencePoint(base.ravel(), fixed=True)], providers=[c])
+        assert c.uses_threads == threads and sim._par == threads
+        sim.step(20)
+        runs.append(sim.x.copy())
+    assert np.abs(runs[0] - s.x0).max() > 1e-3 * R  # (the overclosures pushed the fibres apart)
+    np.testing.assert_array_equal(runs[0], runs[1])
+    c = BeamContact(friction=0.3, parallel=True)  # an explicit parallel=False keeps them serial
+    assert not Simulation(s, bcs=[ReferencePoint(base.ravel(), fixed=True)], providers=[c], parallel=False)._par
+
+
 def _quat_exp(w):
     """Unit quaternion (w, x, y, z) of the rotation vector w."""
     th = float(np.linalg.norm(w))
