@@ -195,7 +195,7 @@ print(json.dumps({"elements": int(sim.system.n_elements), "fibres": int(geo.n_fi
 
 
 def measure(length_um: float, steps: int, mu: str, rs: float = 1.0, skin: str = "default", pen: float = 1.0,
-            threads: str = "serial", full: bool = False, root: Path = ROOT, contact_threads: str = "default",
+            threads: str = "auto", full: bool = False, root: Path = ROOT, contact_threads: str = "default",
             max_minutes: float = math.inf, pairing: str = "default") -> dict:
     """Build the ring-spun yarn of ``length_um`` and time ``steps`` steps in a child process
     (``full``: then run on to 30 % strain, counting and timing the pair-list rebuilds), with the
@@ -232,10 +232,12 @@ def main(argv=None) -> int:
     ap.add_argument("--rotary-inertia-scaling", default="1", help="values to compare, comma-separated (default 1)")
     ap.add_argument("--skin-um", default="default", help="contact Verlet skin values (μm) to compare, or 'default'")
     ap.add_argument("--penalty-scale", default="1", help="contact penalty_scale values to compare (default 1)")
-    ap.add_argument("--threads", default="serial", choices=("serial", "parallel"),
-                    help="numba kernels (default serial; with parallel read the wall-time projection)")
+    ap.add_argument("--threads", default="auto", choices=("auto", "serial", "parallel"),
+                    help="[solver] threads of the beams (default auto, the scene default: on the numba threads "
+                         "where the contact runs its kernels on them; with threads read the wall columns)")
     ap.add_argument("--contact-threads", default="default", choices=("default", "serial", "rebuild", "parallel"),
-                    help="[contact] threads (default: the scene default, serial); the cost columns are CPU time, "
+                    help="[contact] threads (default: the scene default, auto: threads from 2,000 elements); the cost "
+                         "columns are CPU time, "
                          "so with threads read the wall columns (wall/cpu, wall min)")
     ap.add_argument("--full", action="store_true",
                     help="run each contact case on to 30 %% strain: measured rebuild count, rebuild time and CPU "
