@@ -99,8 +99,9 @@ GUARD_FLOOR = 0.5
 #: elements: 24 ms CPU per step of beams in parallel against 3.5 ms serial), but where a
 #: provider runs its kernels on the threads (``uses_threads``: the contact from its own
 #: threshold) the beams join them: ring-spun yarn at 8 % strain, wall per step serial/threaded
-#: beams (three interleaved rounds each) 2.1-2.7 / 1.9-3.0 ms at 0.25 mm, 10-15 / 10-13 ms at
-#: 1 mm, 24.6-32.5 / 22.0-27.4 ms at 3 mm; 15 mm at 1 %: 128-168 / 106-136 ms.
+#: beams (two or three interleaved rounds) 2.1-2.7 / 1.9-3.0 ms at 0.25 mm, 9.4-14.9 / 10.1-13.0 ms
+#: at 1 mm, 24.6-32.5 / 22.0-27.4 ms at 3 mm; 15 mm at 1 %: 128-168 / 106-136 ms. Whole runs to
+#: 30 %: 3 mm 1.64-1.65 / 1.50-1.54 min wall; 15 mm 53.06 min, as with serial beams (docs/solver.md).
 PARALLEL_MIN_ELEMENTS = 2_000
 
 

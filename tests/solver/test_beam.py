@@ -275,8 +275,8 @@ def test_default_threads_only_for_independent_fibres():
 
 
 def test_beams_take_the_threads_of_a_threaded_contact_and_give_the_serial_run():
-    # a coupled model whose contact runs on numba threads runs its beams on them too (measured
-    # to pay: 3 and 15 mm ring-spun yarns ~10 % less wall per step); the trajectory is the same
+    # a coupled model whose contact runs on numba threads runs its beams on them too (the 3 mm
+    # ring-spun yarn to 30 %: 7-9 % less wall); the trajectory is the same bit for bit
     from solver.contact import BeamContact
     from solver.integrate import PARALLEL_MIN_ELEMENTS
 
