@@ -236,9 +236,8 @@ def main(argv=None) -> int:
                     help="[solver] threads of the beams (default auto, the scene default: on the numba threads "
                          "where the contact runs its kernels on them; with threads read the wall columns)")
     ap.add_argument("--contact-threads", default="default", choices=("default", "serial", "rebuild", "parallel"),
-                    help="[contact] threads (default: the scene default, auto: threads from 2,000 elements); the cost "
-                         "columns are CPU time, "
-                         "so with threads read the wall columns (wall/cpu, wall min)")
+                    help="[contact] threads (default: the scene default, auto: threads from 2,000 elements); the "
+                         "cost columns are CPU time, so with threads read the wall columns (wall/cpu, wall min)")
     ap.add_argument("--full", action="store_true",
                     help="run each contact case on to 30 %% strain: measured rebuild count, rebuild time and CPU "
                          "time (columns rb meas, rb ms meas, full min); the projection then uses the measured "

@@ -34,7 +34,9 @@ class ForceProvider(Protocol):
     and the half-step velocities ``v`` (v_{n-1/2} of the leap-frog); it ADDS forces
     ``f`` [N] and nodal moments ``m`` [N m] in place. Everything the provider stores or
     dissipates must be reported by ``energies()`` (J): those entries enter the energy
-    balance on the stored/dissipated side.
+    balance on the stored/dissipated side. Optional: ``uses_threads`` (bool, read after
+    ``prepare``), True where the provider runs its kernels on numba threads; the beams then
+    run on them too (``Simulation(parallel=None)``).
     """
 
     name: str
