@@ -36,6 +36,12 @@ Model
   elements shorter than the fibre diameter where fibres cross steeply (or the pair contact).
 * Initial overclosures: ``"report"`` and ``"keep"`` as in :class:`BeamContact`; ``"ramp"`` is
   not offered.
+* Memory order: the contact works on its own copy of the model's nodes and elements, ordered in
+  slabs of ``_ORDER_SLAB_ELEMENTS`` median elements along the model's longest axis (model order
+  within a slab). A node's partners then lie near it in memory: a fibre-by-fibre order puts the
+  partner chains of each node a whole fibre apart. Positions and velocities are gathered into
+  that order each step and the forces are added in the model's; outputs, ``pairs`` and
+  checkpoints are in the model's order (:func:`_slab_order`).
 """
 
 from __future__ import annotations
@@ -50,6 +56,37 @@ from ._kernels import contact_node as _kn
 from .contact import BeamContact, _input_error, _scatter_cuts, damped_step_factor
 
 __all__ = ["NodeChainContact"]
+
+#: slabs of the contact's memory order span this many median elements along the model's longest axis
+_ORDER_SLAB_ELEMENTS = 8
+
+
+def _slab_order(x0: np.ndarray, elements: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The contact's memory order: ``(perm_n, perm_e)``, the model's node and element of each
+    internal one (nodes by slab of ``_ORDER_SLAB_ELEMENTS`` median element lengths along the
+    longest axis of ``x0`` [m], elements by the slab of their first node; the model's order
+    within a slab).
+
+    In a yarn (fibres numbered one after another) each node's partner chains are whole fibres
+    apart in the model's order; in slabs they are within the slab's few hundred kB. 3 mm ring-spun
+    yarn at 15 % strain, serial entry forces, one state, interleaved: 23.8 -> 20.5 ms (best of 15).
+    """
+    n, e = x0.shape[0], elements.shape[0]
+    if n == 0 or e == 0:
+        return np.arange(n), np.arange(e)
+    lo = x0.min(axis=0)
+    ax = int(np.argmax(x0.max(axis=0) - lo))
+    length = np.linalg.norm(x0[elements[:, 1]] - x0[elements[:, 0]], axis=1)
+    pos = length[length > 0]
+    h = _ORDER_SLAB_ELEMENTS * (float(np.median(pos)) if pos.size else 1.0)
+    slab = np.floor((x0[:, ax] - lo[ax]) / h).astype(np.int64) if h > 0 else np.zeros(n, np.int64)
+    return np.argsort(slab, kind="stable"), np.argsort(slab[elements[:, 0]], kind="stable")
+
+
+def _inverse(perm: np.ndarray) -> np.ndarray:
+    inv = np.empty_like(perm)
+    inv[perm] = np.arange(perm.shape[0])
+    return inv
 
 #: entry arrays carried by a checkpoint (beside the broad phase's pair list)
 _STATE_KEYS = ("e_node", "e_chain", "e_seg", "e_g0", "e_w", "ut", "slip", "off", "e_fn", "e_fd", "e_ft",
@@ -91,6 +128,52 @@ class NodeChainContact(BeamContact):
         self.pairing = "node-chain"
 
     # ------------------------------------------------------------------ set-up
+    def prepare(self, system, node_mass_kg: np.ndarray) -> None:
+        """Set up in the contact's memory order (:func:`_slab_order`), then as
+        :meth:`BeamContact.prepare`."""
+        from types import SimpleNamespace
+
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        x0 = np.asarray(getattr(system, "x0"), np.float64)
+        el = np.asarray(getattr(system, "elements"))
+        m = np.asarray(node_mass_kg, np.float64)
+        ok = (x0.ndim == 2 and x0.shape[1:] == (3,) and el.ndim == 2 and el.shape[1:] == (2,)
+              and m.shape == (x0.shape[0],) and np.issubdtype(el.dtype, np.integer)
+              and (el.size == 0 or (el.min() >= 0 and el.max() < x0.shape[0])))
+        if not ok:  # (BeamContact.prepare says what is wrong; should it take them, the model's order)
+            super().prepare(system, node_mass_kg)
+            self._perm_n = self._inv_n = np.arange(self._m.shape[0])
+            self._perm_e = self._inv_e = np.arange(self._el.shape[0])
+            self._chain_to_model = self._chain_from_model = np.arange(self._n_chain)
+            return
+        el = el.astype(np.int64)
+        n, e = x0.shape[0], el.shape[0]
+        pn, pe = _slab_order(x0, el)
+        self._perm_n, self._perm_e = pn, pe
+        self._inv_n, self._inv_e = _inverse(pn), _inverse(pe)
+        # the model's chain labels (system_arrays: connected components of the model's element
+        # graph), kept for the checkpoints and, without element_fibre, as the fibre ids
+        g = coo_matrix((np.ones(2 * e), (np.r_[el[:, 0], el[:, 1]], np.r_[el[:, 1], el[:, 0]])), shape=(n, n))
+        label = connected_components(g.tocsr(), directed=False)[1]
+        chain_model = np.asarray(label[el[:, 0]], np.int64)
+        r = np.broadcast_to(np.asarray(getattr(system, "radius_m"), np.float64), (e,))
+        rest = getattr(system, "rest_length_m", None)
+        fib = getattr(system, "element_fibre", None)
+        view = SimpleNamespace(
+            x0=np.ascontiguousarray(x0[pn]), elements=np.ascontiguousarray(self._inv_n[el[pe]]),
+            radius_m=np.ascontiguousarray(r[pe]),
+            rest_length_m=None if rest is None else np.ascontiguousarray(np.asarray(rest, np.float64)[pe]),
+            element_fibre=np.ascontiguousarray((chain_model if fib is None else np.asarray(fib))[pe]),
+            material=getattr(system, "material", None))
+        super().prepare(view, np.ascontiguousarray(m[pn]))
+        self._chain_to_model = np.zeros(self._n_chain, np.int64)
+        self._chain_to_model[self._chain] = chain_model[pe]
+        self._chain_from_model = np.zeros(int(label.max()) + 1 if n else 1, np.int64)
+        used = np.unique(self._chain)
+        self._chain_from_model[self._chain_to_model[used]] = used
+
     def _prepare_arrays(self, a: dict) -> None:
         el = self._el
         n = a["x0"].shape[0]
@@ -265,9 +348,8 @@ class NodeChainContact(BeamContact):
     def add_forces(self, t: float, dt: float, x: np.ndarray, v: np.ndarray, f: np.ndarray,
                    m: np.ndarray) -> None:
         """Add contact forces [N] at time ``t`` [s] to ``f`` (N, 3) in place (no nodal moments)."""
-        x = np.ascontiguousarray(x, np.float64)
-        v = np.ascontiguousarray(v, np.float64)
         t0 = time.perf_counter()
+        x, v = self._internal(x, "x"), self._internal(v, "v")
         e_d, e_f = self._skin_test(x, v, float(dt))
         t1 = time.perf_counter()
         e_el, d1, f1 = self._evaluate(x, v, self.stiffness_N_m, self.tangential_stiffness_N_m,
@@ -280,12 +362,24 @@ class NodeChainContact(BeamContact):
         bufs = self._pooled("scatter", (self._scatter_cuts.size - 2, out.shape[0], 3), np.float64, None)
         self.n_active = (_kn._scatter_entries_par if self._par else _kn._scatter_entries)(
             self._el, self._e_node, self._e_seg, self._e_t, self._e_fn, self._e_n, self._e_ft, self._e_live,
-            self._scatter_cuts, out, bufs)
+            self._perm_n, self._scatter_cuts, out, bufs)
         if out is not f:
             f += out
         t2 = time.perf_counter()
         self.search_time_s += t1 - t0
         self.force_time_s += t2 - t1
+
+    def _internal(self, a: np.ndarray, name: str) -> np.ndarray:
+        """Node array ``a`` (N, 3) in the contact's memory order (pooled: overwritten next step)."""
+        out = self._pooled("own_" + name, (self._perm_n.shape[0], 3), np.float64, None)
+        np.take(np.asarray(a, np.float64), self._perm_n, axis=0, out=out)
+        return out
+
+    def _model_nodes(self, a: np.ndarray) -> np.ndarray:
+        """Per-node array ``a`` in the model's order."""
+        out = np.empty_like(a)
+        out[self._perm_n] = a
+        return out
 
     def stable_dt(self) -> float:
         """Stable step of the penalty springs [s]: ``sqrt(min over nodes of m / (8 w max(k_n, k_t)))``,
@@ -328,6 +422,7 @@ class NodeChainContact(BeamContact):
         mean_n = np.where(cnt > 0, tot_n / np.maximum(cnt, 1), 0.0)
         mean_t = np.where(cnt > 0, tot_t / np.maximum(cnt, 1), 0.0)
         act = self._e_fn > 0
+        fn, ft, inc = self._model_nodes(fn), self._model_nodes(ft), self._model_nodes(inc)
         return {"normal_force_N": fn, "friction_force_N": ft, "in_contact": inc,
                 "fibre_normal_force_N": tot_n, "fibre_friction_force_N": tot_t,
                 "fibre_nodes_in_contact": cnt, "fibre_mean_normal_force_N": mean_n,
@@ -346,13 +441,20 @@ class NodeChainContact(BeamContact):
                 "contact_damping_J": float(self._e_damp), "contact_elastic_J": float(self._e_el)}
 
     def get_state(self) -> dict:
-        """Pair list, entries with their friction history, and energy accumulators."""
-        d = {"pairs": self._pairs.copy(), "x_ref": self._x_ref.copy(), "credit": self._credit.copy(),
+        """Pair list, entries with their friction history, and energy accumulators, in the
+        model's node, element and chain numbers (entries sorted by node, then chain; pairs
+        lexicographically)."""
+        d = {"pairs": self.pairs, "x_ref": self._model_nodes(self._x_ref), "credit": np.empty_like(self._credit),
              "e_el": self._e_el, "e_damp": self._e_damp, "e_fric": self._e_fric, "e_off": self._e_off,
              "n_rebuilds": self.n_rebuilds, "n_partial_rebuilds": self.n_partial_rebuilds,
              "pairing": self.pairing}
-        for key in _STATE_KEYS:
-            d[key] = np.array(getattr(self, "_" + key), copy=True)
+        d["credit"][self._perm_e] = self._credit
+        ent = {key: getattr(self, "_" + key) for key in _STATE_KEYS}
+        ent["e_node"] = self._perm_n[ent["e_node"]]
+        ent["e_chain"] = self._chain_to_model[ent["e_chain"]]
+        ent["e_seg"] = self._perm_e[ent["e_seg"]]
+        order = np.lexsort((ent["e_chain"], ent["e_node"]))  # (fancy indexing: copies)
+        d.update({key: np.ascontiguousarray(val[order]) for key, val in ent.items()})
         return d
 
     def set_state(self, d: dict) -> None:
@@ -360,17 +462,44 @@ class NodeChainContact(BeamContact):
         if not self._prepared:
             raise _input_error("call prepare() before set_state()")
         self._check_state_pairing(d, "groups")  # (a segment-pair state before 2026-12-22 does not say)
-        self._pairs = np.ascontiguousarray(d["pairs"], np.int64).reshape(-1, 2)
+        pairs = np.ascontiguousarray(d["pairs"], np.int64).reshape(-1, 2)
+        ent = {key: np.asarray(d[key]) for key in _STATE_KEYS}
+        n, e = self._m.shape[0], self._el.shape[0]
+        bad = [key for key, val, hi in (("pairs", pairs, e), ("e_node", ent["e_node"], n), ("e_seg", ent["e_seg"], e),
+                                        ("e_chain", ent["e_chain"], self._chain_from_model.shape[0]))
+               if val.size and (val.min() < 0 or val.max() >= hi)]
+        x_ref = np.asarray(d["x_ref"], np.float64)
+        credit = np.asarray(d.get("credit", np.full(e, 0.5 * self._skin)), np.float64)
+        if bad or x_ref.shape != (n, 3) or credit.shape != (e,):
+            raise _input_error(f"state does not fit this model ({n} nodes, {e} elements): "
+                               f"{', '.join(bad) or 'x_ref or credit'} out of range or of another shape")
+        # into the contact's numbers and order (entries by node, then chain; pairs lexicographic)
+        pairs = np.sort(self._inv_e[pairs], axis=1)
+        pairs = np.ascontiguousarray(pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))])
+        d = dict(d, x_ref=x_ref[self._perm_n], credit=credit[self._perm_e])
+        ent["e_node"] = self._inv_n[ent["e_node"]]
+        ent["e_chain"] = self._chain_from_model[ent["e_chain"]]
+        ent["e_seg"] = self._inv_e[ent["e_seg"]]
+        order = np.lexsort((ent["e_chain"], ent["e_node"]))
+        ent = {key: val[order] for key, val in ent.items()}
+        self._pairs = pairs
         self._g_ref = np.zeros(self._pairs.shape[0])
         self._restore_list_state(d)
         for key in _STATE_KEYS:
-            setattr(self, "_" + key, np.ascontiguousarray(d[key]).copy())
+            setattr(self, "_" + key, np.ascontiguousarray(ent[key]).copy())
         q = self._e_node.shape[0]
         self._scatter_cuts = _scatter_cuts(q)
         self._n_ent = q
         self._node_disp[:] = 0.0
         self._disp_el[:] = 0.0
         self._sigma = 1.0
+
+    @property
+    def pairs(self) -> np.ndarray:
+        """(P, 2) int64 candidate element pairs of the current Verlet list, in the model's element
+        numbers, sorted lexicographically (a copy)."""
+        p = np.sort(self._perm_e[self._pairs], axis=1)
+        return np.ascontiguousarray(p[np.lexsort((p[:, 1], p[:, 0]))])
 
     @property
     def n_entries(self) -> int:

@@ -370,8 +370,11 @@ _entry_forces_par = parallel_twin(_entry_forces, "_entry_forces_par")
 
 
 @njit(cache=True)
-def _scatter_entries(elements, e_node, e_seg, e_t, e_fn, e_n, e_ft, e_live, cuts, f, bufs):
+def _scatter_entries(elements, e_node, e_seg, e_t, e_fn, e_n, e_ft, e_live, node_map, cuts, f, bufs):
     """Add the entries' forces to the nodes; returns the number of entries with a normal force.
+
+    ``node_map`` (N,) int64: the row of ``f`` (and ``bufs``) of each of the entries' nodes (the
+    model's node of each of the contact's, see :func:`solver.node_contact._slab_order`).
 
     Entries ``cuts[p] <= q < cuts[p + 1]`` of part p > 0 add into ``bufs[p - 1]`` (zeroed here),
     part 0 into ``f``; then the buffers are added node by node: the same forces bit for bit
@@ -395,9 +398,9 @@ def _scatter_entries(elements, e_node, e_seg, e_t, e_fn, e_n, e_ft, e_live, cuts
                 continue
             if fn > 0.0:
                 n_act += 1
-            a = e_node[q]
-            b0 = elements[e_seg[q], 0]
-            b1 = elements[e_seg[q], 1]
+            a = node_map[e_node[q]]
+            b0 = node_map[elements[e_seg[q], 0]]
+            b1 = node_map[elements[e_seg[q], 1]]
             t = e_t[q]
             for d in range(3):
                 fd = fn * e_n[q, d] + e_ft[q, d]

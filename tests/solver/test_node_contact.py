@@ -321,3 +321,38 @@ def test_partial_pairs_merge_and_mark_the_pairs_that_changed():
         for i, j in diff:
             mark[[i, j]] = True
         assert np.array_equal(changed, mark)
+
+
+def test_memory_order_gives_the_model_order_run_and_states_in_model_numbers(monkeypatch):
+    """The contact's slab order (nodes of a slab together) against the model's fibre-by-fibre
+    order: the same run up to round-off (the forces add in another order), outputs, pairs and
+    checkpoints in the model's numbers, and a state loads into either."""
+    import solver.node_contact as NC
+
+    s, nn = dense_bundle(compaction=0.95)  # 7 fibres, 180 um: two slabs
+    runs = {}
+    for order in ("slabs", "model"):
+        if order == "model":
+            monkeypatch.setattr(NC, "_ORDER_SLAB_ELEMENTS", 1e9)  # one slab: the model's order
+        c = NodeChainContact(friction=0.3)
+        sim = Simulation(s, bundle_bcs(7, nn), [c], mass_scaling=1e4)
+        ident = np.array_equal(c._perm_n, np.arange(len(s.x0)))
+        assert ident == (order == "model")
+        sim.run(1e-5)
+        runs[order] = (sim, c)
+    (s1, c1), (s2, c2) = runs["slabs"], runs["model"]
+    scale = np.abs(s2.x - s.x0).max()
+    assert np.abs(s1.x - s2.x).max() < 1e-9 * scale
+    o1, o2 = c1.outputs(), c2.outputs()
+    assert int(o1["contact_count"]) == int(o2["contact_count"]) > 0
+    assert np.allclose(o1["normal_force_N"], o2["normal_force_N"], rtol=1e-6, atol=1e-9 * o2["normal_force_N"].max())
+    assert np.array_equal(c1.pairs, c2.pairs)
+    st1, st2 = c1.get_state(), c2.get_state()
+    for key in ("pairs", "e_node", "e_chain", "e_seg", "e_live"):
+        assert np.array_equal(st1[key], st2[key]), key
+    assert np.allclose(st1["ut"], st2["ut"], atol=1e-9 * np.abs(st2["ut"]).max())
+    c2.set_state(st1)  # a state of the slab order into the model's order, and back: the same numbers
+    c1.set_state(c2.get_state())
+    back = c1.get_state()
+    for key, val in st1.items():
+        assert np.array_equal(np.asarray(val), np.asarray(back[key])), key
