@@ -126,9 +126,12 @@ rebuild_s, skin_m, n_rb0 = 0.0, 0.0, 0
 if c is not None:
     skin_m = float(c._skin)
     n_rb0 = int(c.n_rebuilds) - n_rb_warm
+    xr = np.array(sim.x)
+    if getattr(c, "_perm_n", None) is not None:  # (the node-chain contact's own memory order)
+        xr = np.ascontiguousarray(xr[c._perm_n])
     t = time.process_time()
     for _ in range(3):
-        c._rebuild(np.array(sim.x))
+        c._rebuild(xr)
     rebuild_s = (time.process_time() - t) / 3
 full = {}
 if sys.argv[8] == "full" and c is not None:  # on to 30 %: count and time the real rebuilds
