@@ -88,6 +88,20 @@ def _inverse(perm: np.ndarray) -> np.ndarray:
     inv[perm] = np.arange(perm.shape[0])
     return inv
 
+
+def _renumbered_pairs(pairs: np.ndarray, el_map: np.ndarray) -> np.ndarray:
+    """Element pairs (P, 2) in the numbers ``el_map`` gives, each row ascending, rows sorted."""
+    p = np.sort(el_map[pairs], axis=1)
+    return np.ascontiguousarray(p[np.lexsort((p[:, 1], p[:, 0]))])
+
+
+def _renumbered_entries(ent: dict, node_map: np.ndarray, chain_map: np.ndarray, el_map: np.ndarray) -> dict:
+    """The entry arrays ``ent`` (``_STATE_KEYS``) with nodes, chains and tracked elements in the
+    numbers the maps give, sorted by node, then chain (copies)."""
+    ent = dict(ent, e_node=node_map[ent["e_node"]], e_chain=chain_map[ent["e_chain"]], e_seg=el_map[ent["e_seg"]])
+    order = np.lexsort((ent["e_chain"], ent["e_node"]))
+    return {key: np.ascontiguousarray(val[order]) for key, val in ent.items()}
+
 #: entry arrays carried by a checkpoint (beside the broad phase's pair list)
 _STATE_KEYS = ("e_node", "e_chain", "e_seg", "e_g0", "e_w", "ut", "slip", "off", "e_fn", "e_fd", "e_ft",
                "e_n", "e_t", "e_live")
@@ -449,12 +463,8 @@ class NodeChainContact(BeamContact):
              "n_rebuilds": self.n_rebuilds, "n_partial_rebuilds": self.n_partial_rebuilds,
              "pairing": self.pairing}
         d["credit"][self._perm_e] = self._credit
-        ent = {key: getattr(self, "_" + key) for key in _STATE_KEYS}
-        ent["e_node"] = self._perm_n[ent["e_node"]]
-        ent["e_chain"] = self._chain_to_model[ent["e_chain"]]
-        ent["e_seg"] = self._perm_e[ent["e_seg"]]
-        order = np.lexsort((ent["e_chain"], ent["e_node"]))  # (fancy indexing: copies)
-        d.update({key: np.ascontiguousarray(val[order]) for key, val in ent.items()})
+        d.update(_renumbered_entries({key: getattr(self, "_" + key) for key in _STATE_KEYS},
+                                     self._perm_n, self._chain_to_model, self._perm_e))
         return d
 
     def set_state(self, d: dict) -> None:
@@ -474,19 +484,13 @@ class NodeChainContact(BeamContact):
             raise _input_error(f"state does not fit this model ({n} nodes, {e} elements): "
                                f"{', '.join(bad) or 'x_ref or credit'} out of range or of another shape")
         # into the contact's numbers and order (entries by node, then chain; pairs lexicographic)
-        pairs = np.sort(self._inv_e[pairs], axis=1)
-        pairs = np.ascontiguousarray(pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))])
         d = dict(d, x_ref=x_ref[self._perm_n], credit=credit[self._perm_e])
-        ent["e_node"] = self._inv_n[ent["e_node"]]
-        ent["e_chain"] = self._chain_from_model[ent["e_chain"]]
-        ent["e_seg"] = self._inv_e[ent["e_seg"]]
-        order = np.lexsort((ent["e_chain"], ent["e_node"]))
-        ent = {key: val[order] for key, val in ent.items()}
-        self._pairs = pairs
+        ent = _renumbered_entries(ent, self._inv_n, self._chain_from_model, self._inv_e)
+        self._pairs = _renumbered_pairs(pairs, self._inv_e)
         self._g_ref = np.zeros(self._pairs.shape[0])
         self._restore_list_state(d)
         for key in _STATE_KEYS:
-            setattr(self, "_" + key, np.ascontiguousarray(ent[key]).copy())
+            setattr(self, "_" + key, ent[key])
         q = self._e_node.shape[0]
         self._scatter_cuts = _scatter_cuts(q)
         self._n_ent = q
@@ -498,8 +502,7 @@ class NodeChainContact(BeamContact):
     def pairs(self) -> np.ndarray:
         """(P, 2) int64 candidate element pairs of the current Verlet list, in the model's element
         numbers, sorted lexicographically (a copy)."""
-        p = np.sort(self._perm_e[self._pairs], axis=1)
-        return np.ascontiguousarray(p[np.lexsort((p[:, 1], p[:, 0]))])
+        return _renumbered_pairs(self._pairs, self._perm_e)
 
     @property
     def n_entries(self) -> int:
