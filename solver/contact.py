@@ -331,12 +331,29 @@ def group_side_weights(length_m: np.ndarray, radius_m: np.ndarray, chain: np.nda
     -------
     (n_chain, n_chain) float64.
     """
+    size = chain_contact_sizes(length_m, radius_m, chain, n_chain)
+    q = size[:, None] / size[None, :]
+    return np.where(q * ratio < 1.0, 1.0, np.where(q > ratio, 0.0, 0.5))
+
+
+def chain_contact_sizes(length_m: np.ndarray, radius_m: np.ndarray, chain: np.ndarray, n_chain: int) -> np.ndarray:
+    """Contact size of each chain [m]: ``max(median element length, π · median radius)``, the
+    extent of one element's surface along and round it (1 for a chain without elements).
+
+    Parameters
+    ----------
+    length_m : (E,) element lengths [m]; radius_m : (E,) contact radii [m];
+    chain : (E,) int chain of each element; n_chain : number of chains.
+
+    Returns
+    -------
+    (n_chain,) float64 [m].
+    """
     size = np.ones(n_chain)
     for c in np.unique(chain):
         sel = chain == c
         size[c] = max(float(np.median(length_m[sel])), math.pi * float(np.median(radius_m[sel])))
-    q = size[:, None] / size[None, :]
-    return np.where(q * ratio < 1.0, 1.0, np.where(q > ratio, 0.0, 0.5))
+    return size
 
 
 def _smooth_weight(t: float, ramp_s: float) -> float:

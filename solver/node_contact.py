@@ -14,13 +14,29 @@ Model
   so the potential ``sum (w kn / 2) min(g, 0)^2`` is continuous and its gradient (the force) is
   exact: the nearest point's motion does no work. No contact switches on or off at a finite
   depth where the nearest point passes a node or a kink.
-* Both sides: the nodes of ``A`` against ``B`` and those of ``B`` against ``A``, each with the
-  side weight of :func:`solver.contact.group_side_weights` (1/2 between similar chains; against
-  a much coarser chain the fine side alone) times the node's share of the median element length
-  (half the lengths of its elements over the median length): the same stiffness per unit
-  length as the group pairing, with a fibre end carrying half a node's.
-* Step: each node's own, ``sqrt(m / (8 w k))`` (:meth:`NodeChainContact.stable_dt`): a fibre
-  end (half the stiffness, half the mass) does not shorten it. With the default penalty the
+* Sides. ``sides="one"``: between similar chains ``A`` and ``B`` (contact
+  sizes within 2x, :func:`solver.contact.group_side_weights`) only the nodes of one of them
+  are evaluated against the other, with weight 1: those of the finer chain (the smaller contact
+  size, :func:`solver.contact.chain_contact_sizes`; on a tie the lower fibre id). Against a
+  much coarser chain the fine side alone, as before; a chain against its own distant parts from
+  both, 1/2 each. ``sides="both"``: the nodes of ``A`` against ``B`` and those of ``B`` against
+  ``A``, 1/2 each (twice the entries for the same stiffness per unit length; the only choice
+  before 2026-12-25). ``sides="auto"`` (the default) runs one side where the nodes sample the
+  contacts of the first list's element pairs closely (the 99th percentile of the sampling error
+  below, relative to the radii, at most ``_AUTO_ONE_SIDE_SAMPLING`` = 0.02: the ring-spun yarn's
+  0.002-0.007 at 2.7° median angle), else both (a 7-fibre helical bundle at 34-50 turns/cm with
+  25 μm elements: 0.08-0.19, its ring crossing the core at 12-18°). One side loses the
+  contacts that only the other side's nodes find: on that bundle the ring's chord middles press
+  into the straight core between the ring's nodes, and the core's staple pieces carried no load
+  from one side. The weight is times the node's share of the median element length (half
+  the lengths of its elements over the median length): the same stiffness per unit length as
+  the group pairing, with a fibre end carrying half a node's. 3 mm ring-spun yarn, 100 mm/min
+  to 30 %, serial: one side 181,028 entries against 362,298 at the end, 1.53 against 2.39 min
+  CPU, the forces at 5-29.5 % strain within 0.06 %, energy error 2.2e-5 against 1.8e-5
+  (docs/solver.md, "One side of each pair of fibres").
+* Step: each node's own, ``sqrt(m / (8 w k))`` (:meth:`NodeChainContact.stable_dt`; ``w`` the
+  weight both sides would have, which one side's entries carry between them): a fibre end (half
+  the stiffness, half the mass) does not shorten it. With the default penalty the
   weight also carries ``(min(r_A, r_B) / r_median)^2`` between chains A and B (the penalty
   ``0.25 E1 π r² / L`` of the thinner fibre), so a thin fibre's lighter nodes get a softer
   spring and do not shorten it either (the ring-spun yarn, radii 4.25-5.75 μm, 3 mm: the
@@ -53,7 +69,7 @@ import numpy as np
 
 from ._kernels import contact as _k
 from ._kernels import contact_node as _kn
-from .contact import BeamContact, _input_error, _scatter_cuts, damped_step_factor
+from .contact import BeamContact, _input_error, _scatter_cuts, chain_contact_sizes, damped_step_factor
 
 __all__ = ["NodeChainContact"]
 
@@ -102,6 +118,42 @@ def _renumbered_entries(ent: dict, node_map: np.ndarray, chain_map: np.ndarray, 
     order = np.lexsort((ent["e_chain"], ent["e_node"]))
     return {key: np.ascontiguousarray(val[order]) for key, val in ent.items()}
 
+#: ``sides=`` choices of :class:`NodeChainContact`
+_SIDES = ("auto", "one", "both")
+
+#: ``sides="auto"`` runs one side where the 99th percentile over the first list's element pairs of
+#: the nodes' sampling error at the pair's angle, relative to the sum of the radii, is at most this
+_AUTO_ONE_SIDE_SAMPLING = 0.02
+
+
+def _sampling_error(x: np.ndarray, elements: np.ndarray, radius_m: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """Per element pair, how late the nodes of one element find a crossing with the other,
+    relative to the sum of the radii: ``1 - sqrt(1 - ((L/2) sin θ / (r_a + r_b))^2)`` with ``θ``
+    the angle of the elements at ``x`` [m] and ``L`` the longer one's length (1 where the
+    crossing falls between the nodes altogether)."""
+    if pairs.shape[0] == 0:
+        return np.zeros(0)
+    d = x[elements[:, 1]] - x[elements[:, 0]]
+    length = np.linalg.norm(d, axis=1)
+    u = d / np.maximum(length, 1e-300)[:, None]
+    a, b = pairs[:, 0], pairs[:, 1]
+    sin2 = np.clip(1.0 - np.einsum("ij,ij->i", u[a], u[b]) ** 2, 0.0, 1.0)
+    q = (0.5 * np.maximum(length[a], length[b])) ** 2 * sin2 / np.maximum(radius_m[a] + radius_m[b], 1e-300) ** 2
+    return 1.0 - np.sqrt(np.clip(1.0 - q, 0.0, 1.0))
+
+
+def _one_side(side_w: np.ndarray, size_m: np.ndarray, fibre: np.ndarray) -> np.ndarray:
+    """Side weights with each pair of similar chains (weight 1/2 from both sides) seen from one
+    side only, weight 1: the chain of smaller contact size ``size_m`` [m], on a tie that of the
+    lower fibre id ``fibre`` (per chain; then the lower chain number). The diagonal (a chain
+    against its own distant parts) and the fine-against-coarse weights (1 and 0) are kept."""
+    c = np.arange(side_w.shape[0])
+    rank = np.empty_like(c)
+    rank[np.lexsort((c, fibre, size_m))] = c
+    shared = (side_w == 0.5) & (c[:, None] != c[None, :])
+    return np.where(shared, np.where(rank[:, None] < rank[None, :], 1.0, 0.0), side_w)
+
+
 #: entry arrays carried by a checkpoint (beside the broad phase's pair list)
 _STATE_KEYS = ("e_node", "e_chain", "e_seg", "e_g0", "e_w", "ut", "slip", "off", "e_fn", "e_fd", "e_ft",
                "e_n", "e_t", "e_live")
@@ -113,7 +165,13 @@ class NodeChainContact(BeamContact):
     Parameters
     ----------
     As :class:`solver.contact.BeamContact`, except ``pairing`` (fixed: ``"node-chain"``),
-    ``smoothing_m`` (no minimum over pairs to smooth) and ``overclosure="ramp"`` (not offered).
+    ``smoothing_m`` (no minimum over pairs to smooth) and ``overclosure="ramp"`` (not offered), and:
+
+    sides : {"auto", "one", "both"}, default "auto"
+        Between similar chains, the nodes of the finer one only against the other, with weight 1
+        (``"one"``), or the nodes of each against the other, 1/2 each (``"both"``; twice the
+        entries). ``"auto"``: one side where the fibres lie nearly parallel to their partners,
+        else both (decided at the first pair list; :attr:`sides_used`). See the module docstring.
 
     Examples
     --------
@@ -131,7 +189,11 @@ class NodeChainContact(BeamContact):
     True
     """
 
-    def __init__(self, friction: float = 0.3, *, overclosure: str = "report", **kw) -> None:
+    def __init__(self, friction: float = 0.3, *, overclosure: str = "report", sides: str = "auto", **kw) -> None:
+        if sides not in _SIDES:
+            raise _input_error(f'sides must be one of {", ".join(map(repr, _SIDES))}, got {sides!r}')
+        self.sides = sides
+        self._sides_used = None if sides == "auto" else sides
         if overclosure == "ramp":
             raise _input_error('overclosure="ramp" is not offered with the node-chain contact; '
                                'use "keep" (stress-free) or "report", or pairing="groups"')
@@ -200,13 +262,25 @@ class NodeChainContact(BeamContact):
         self._chain_r[self._chain] = self._r  # (one contact radius per chain: contact_radius="fibre")
         if self.contact_radius != "fibre":
             raise _input_error('the node-chain contact needs contact_radius="fibre" (one radius per chain)')
+        # both sides' weights (also the step's: one side's entries carry both halves, ``stable_dt``)
+        # and one side's; ``_side_weight`` is the one that runs (``sides="auto"``: decided at the
+        # first list, ``_install``)
+        fibre = np.zeros(self._n_chain, np.int64)
+        fibre[self._chain] = self._fibre
+        w_one = _one_side(self._side_weight, chain_contact_sizes(a["length"], self._r, self._chain, self._n_chain),
+                          fibre)
+        w_both = self._side_weight
         if self._k_user is None and self._r.size:
             # the default penalty per fibre size: times (min(r_A, r_B) / r_median)^2 between chains
             # A and B, so a node's stiffness scales as its mass and the thinnest fibre does not set
             # the step (``stable_dt``); the same penalty where all fibres have one radius
             r_med = float(np.median(a["radius"]))
             rc = self._chain_r
-            self._side_weight = self._side_weight * (np.minimum(rc[:, None], rc[None, :]) / r_med) ** 2
+            scale = (np.minimum(rc[:, None], rc[None, :]) / r_med) ** 2
+            w_one, w_both = w_one * scale, w_both * scale
+        self._weights = {"one": w_one, "both": w_both}
+        self._step_weight = w_both
+        self._side_weight = self._weights[self._sides_used or "both"]
         # the element across each end node, in the same chain (-1: a chain end or a branch)
         ent_node = el.ravel()
         order = np.argsort(ent_node, kind="stable")
@@ -244,6 +318,15 @@ class NodeChainContact(BeamContact):
         carrying the tracked elements and friction history over."""
         self._pairs = new
         self._g_ref = g_ref
+        if self._sides_used is None:  # sides="auto", the first list
+            err = _sampling_error(x, self._el, self._r, new)
+            p99 = float(np.percentile(err, 99)) if err.size else 0.0
+            self._use_sides("one" if p99 <= _AUTO_ONE_SIDE_SAMPLING else "both")
+            from .contact import logger
+
+            logger.info('node-chain contact, sides = "auto": %s (99th percentile of the nodes\' sampling error '
+                        'over the first list\'s %d element pairs: %.3g of the radii, one side up to %g)',
+                        self._sides_used, err.size, p99, _AUTO_ONE_SIDE_SAMPLING)
         node, chain, seed, g0 = _kn._build_entries(new, g_ref, self._el, self._chain, self._side_weight,
                                                    self._node_el)
         ut, slip, off, live = self._entry_pools(node.shape[0])
@@ -258,6 +341,15 @@ class NodeChainContact(BeamContact):
             live.fill(0)
         w = self._side_weight[self._node_chain[node], chain] * (self._node_len[node] / self._l_med)
         self._adopt(node, chain, seg, g0, w, ut, slip, off, live, x)
+
+    def _use_sides(self, sides: str) -> None:
+        self._sides_used = sides
+        self._side_weight = self._weights[sides]
+
+    @property
+    def sides_used(self) -> str | None:
+        """The sides that run, ``"one"`` or ``"both"`` (``sides="auto"``: None before :meth:`prepare`)."""
+        return self._sides_used
 
     def _partial_rebuild(self, x: np.ndarray, hot: np.ndarray) -> None:
         """Search again from the ``hot`` elements only, as :meth:`BeamContact._partial_rebuild`,
@@ -397,8 +489,16 @@ class NodeChainContact(BeamContact):
 
     def stable_dt(self) -> float:
         """Stable step of the penalty springs [s]: ``sqrt(min over nodes of m / (8 w max(k_n, k_t)))``,
-        ``w`` the node's largest entry weight (1/2 times its share of the median element length
-        between similar chains, times ``(min(r_A, r_B) / r_median)^2`` with the default penalty).
+        ``w`` the node's largest entry weight with both sides (1/2 times its share of the median
+        element length between similar chains, times ``(min(r_A, r_B) / r_median)^2`` with the
+        default penalty), also with ``sides="one"``.
+
+        One side's entries carry both halves of that weight between the two chains: an entry of
+        weight ``w`` adds ``2 w k`` to its node's row of the stiffness's absolute row sums and
+        ``2 w k (1 - t)``, ``2 w k t`` to its partner element's nodes'. Per partner chain a node
+        then sums about ``2 k`` times its share either way: as the entries' node (one side) or
+        half as their node and half as a partner element's (both sides), so the same step bounds
+        the same largest eigenvalue.
 
         For a node of weight 1/2 that is the group pairing's ``sqrt(m / (4 k))`` with the node's own
         mass. A fibre end carries half a node's stiffness with half its mass, so it does not set a
@@ -411,7 +511,7 @@ class NodeChainContact(BeamContact):
         ok = (self._node_chain >= 0) & (self._m > 0)
         if not (k > 0 and ok.any()):
             return math.inf
-        w_row = self._side_weight.max(axis=1)
+        w_row = self._step_weight.max(axis=1)
         w_node = w_row[self._node_chain[ok]] * self._node_len[ok] / self._l_med
         live = w_node > 0
         if not live.any():
@@ -461,7 +561,7 @@ class NodeChainContact(BeamContact):
         d = {"pairs": self.pairs, "x_ref": self._model_nodes(self._x_ref), "credit": np.empty_like(self._credit),
              "e_el": self._e_el, "e_damp": self._e_damp, "e_fric": self._e_fric, "e_off": self._e_off,
              "n_rebuilds": self.n_rebuilds, "n_partial_rebuilds": self.n_partial_rebuilds,
-             "pairing": self.pairing}
+             "pairing": self.pairing, "sides": self._sides_used}
         d["credit"][self._perm_e] = self._credit
         d.update(_renumbered_entries({key: getattr(self, "_" + key) for key in _STATE_KEYS},
                                      self._perm_n, self._chain_to_model, self._perm_e))
@@ -472,6 +572,13 @@ class NodeChainContact(BeamContact):
         if not self._prepared:
             raise _input_error("call prepare() before set_state()")
         self._check_state_pairing(d, "groups")  # (a segment-pair state before 2026-12-22 does not say)
+        was = str(d.get("sides", "both"))  # (a node-chain state before 2026-12-25 does not say)
+        if self.sides == "auto" and was in ("one", "both"):
+            self._use_sides(was)
+        elif was != self.sides:
+            raise _input_error(f'this state is from a node-chain contact with sides = "{was}", not "{self.sides}": '
+                               f'set [contact] sides = "{was}" or "auto" in the scene to resume it (every '
+                               'node-chain contact ran both sides before 2026-12-25)')
         pairs = np.ascontiguousarray(d["pairs"], np.int64).reshape(-1, 2)
         ent = {key: np.asarray(d[key]) for key in _STATE_KEYS}
         n, e = self._m.shape[0], self._el.shape[0]

@@ -369,6 +369,17 @@ class ContactConfig:
         within a few degrees of their neighbours), else ``"groups"``. 1 mm ring-spun yarn,
         20 mm/min to 30 %: forces within 0.4 % of the group pairing's at 10, 20 and 30 %, 1.85x
         less CPU time (docs/solver.md, "Contact: node against partner chain").
+    sides : {"auto", "one", "both"}
+        With ``"node-chain"``: between two fibres of similar size, the nodes of one of them (the
+        thinner; on a tie the lower fibre id) against the other with weight 1 (``"one"``), or the
+        nodes of each against the other with 1/2 (``"both"``: twice the entries; every node-chain
+        run before 2026-12-25). ``"auto"`` (default): one side where the fibres lie nearly
+        parallel to their partners (the nodes' sampling error at the pairs' angles, 99th
+        percentile, at most 2 % of the radii: a tracked or phantom yarn), else both (a helical
+        bundle whose ring crosses its core at 12-18°); a checkpoint resumes with the sides it ran.
+        3 mm ring-spun yarn, 100 mm/min to 30 %: one side 1.53 against 2.39 min CPU, the forces
+        within 0.06 % (docs/solver.md, "One side of each pair of fibres"). The group pairing is
+        ``"both"`` only.
     smoothing_um : float, optional
         With ``"groups"``: width (μm) of the soft minimum over the segment pairs of one element
         and one partner fibre, which shares a line contact smoothly among its near-equal pairs
@@ -404,6 +415,7 @@ class ContactConfig:
     smoothing_um: float | None = None
     threads: str = "auto"
     damping_ratio: float = 0.3
+    sides: str = "auto"
 
     def __post_init__(self) -> None:
         _num("contact", "skin_um", self.skin_um, lo=0, lo_open=True, unit="μm", allow_none=True)
@@ -414,6 +426,10 @@ class ContactConfig:
         _choice("contact", "overclosure", self.overclosure, ("keep", "report", "ramp"))
         _choice("contact", "pairing", self.pairing, ("auto", "groups", "nodes", "node-chain"))
         _choice("contact", "threads", self.threads, ("auto", "serial", "rebuild", "parallel"))
+        _choice("contact", "sides", self.sides, ("auto", "one", "both"))
+        if self.sides == "one" and self.pairing in ("groups", "nodes"):
+            raise InputError(f'{_where("contact", "sides")} = "one" applies to pairing = "node-chain" only '
+                             f'(pairing = "{self.pairing}" sees each pair of fibres from both sides); remove it')
         if self.pairing == "node-chain" and self.overclosure == "ramp":
             raise InputError(f'{_where("contact", "overclosure")} = "ramp" is not offered with pairing = '
                              '"node-chain"; use "keep" or "report", or pairing = "groups"')

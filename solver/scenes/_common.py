@@ -7,6 +7,8 @@ import logging
 
 import numpy as np
 
+from ct2fibre._shared.errors import InputError
+
 from ..scene import Scene
 
 __all__ = ["scene_material", "simulation_kwargs", "contact_providers", "per_fibre_mean", "initial_slope",
@@ -79,7 +81,10 @@ def contact_providers(scene: Scene, t_end_s: float = 1.0) -> list:
         from ..node_contact import NodeChainContact
 
         kw.pop("pairing")
-        return [NodeChainContact(**kw)]
+        return [NodeChainContact(sides=c.sides, **kw)]
+    if c.sides == "one":  # (pairing = "auto" chose the group pairing)
+        raise InputError(f'[contact] sides = "one" applies to the node-chain contact only; the '
+                         f'"{scene.load.kind}" scene runs pairing = "{pairing}" (both sides): remove it')
     return [BeamContact(**kw)]
 
 

@@ -29,9 +29,10 @@ def wavy_pair(n=20, sep=9.5e-6):
     return x0, el, rest
 
 
-def polyline_energy(x, el, rest, kn, n_chain_nodes, radii=(R, R), factor=1.0):
+def polyline_energy(x, el, rest, kn, n_chain_nodes, radii=(R, R), factor=1.0, slave=0):
     """Brute force: sum over nodes and the other chain of (w kn / 2) min(d - r_0 - r_1, 0)^2, w =
-    ``factor`` / 2 times the node's share of the median element length (both chains alike)."""
+    ``factor`` times the node's share of the median element length, over the nodes of chain
+    ``slave`` only (one side), or ``factor`` / 2 times it over both chains' (``slave=None``)."""
     chain = np.r_[np.zeros(n_chain_nodes, int), np.ones(n_chain_nodes, int)]
     share = np.zeros(len(x))
     np.add.at(share, el[:, 0], 0.5 * rest)
@@ -39,6 +40,8 @@ def polyline_energy(x, el, rest, kn, n_chain_nodes, radii=(R, R), factor=1.0):
     share /= np.median(rest)
     e = 0.0
     for a in range(len(x)):
+        if slave is not None and chain[a] != slave:
+            continue
         d = np.inf
         for b0, b1 in el:
             if chain[b0] == chain[a]:
@@ -48,7 +51,7 @@ def polyline_energy(x, el, rest, kn, n_chain_nodes, radii=(R, R), factor=1.0):
             d = min(d, np.linalg.norm(x[a] - x[b0] - t * u))
         g = d - radii[0] - radii[1]
         if g < 0:
-            e += 0.25 * factor * share[a] * kn * g * g
+            e += (0.25 if slave is None else 0.5) * factor * share[a] * kn * g * g
     return e
 
 
@@ -57,16 +60,19 @@ def make_system(x0, el, rest=None, radius=R):
                            material=SimpleNamespace(E1_Pa=7.02e9))
 
 
-def test_force_is_the_gradient_of_the_node_to_polyline_energy():
+@pytest.mark.parametrize("sides", ["one", "both"])
+def test_force_is_the_gradient_of_the_node_to_polyline_energy(sides):
+    """One side: the nodes of chain 0 (the same size as chain 1, the lower fibre id) alone."""
     x0, el, rest = wavy_pair()
     kn = 1e4
-    c = NodeChainContact(friction=0.0, damping_ratio=0.0, stiffness_N_m=kn)
+    slave = 0 if sides == "one" else None
+    c = NodeChainContact(friction=0.0, damping_ratio=0.0, stiffness_N_m=kn, sides=sides)
     c.prepare(make_system(x0, el, rest), np.full(len(x0), 1e-9))
     assert c.initial_overclosures["count"] > 10
     f = np.zeros_like(x0)
     c.add_forces(0.0, 1e-9, x0, np.zeros_like(x0), f, None)
     e = c.energies()["contact_elastic_J"]
-    assert e == pytest.approx(polyline_energy(x0, el, rest, kn, 21), rel=1e-12)
+    assert e == pytest.approx(polyline_energy(x0, el, rest, kn, 21, slave=slave), rel=1e-12)
     assert np.abs(f.sum(axis=0)).max() < 1e-12 * np.abs(f).max()  # action = reaction
     h = 1e-11
     rng = np.random.default_rng(3)
@@ -75,7 +81,8 @@ def test_force_is_the_gradient_of_the_node_to_polyline_energy():
             xp, xm = x0.copy(), x0.copy()
             xp[k, d] += h
             xm[k, d] -= h
-            fd = -(polyline_energy(xp, el, rest, kn, 21) - polyline_energy(xm, el, rest, kn, 21)) / (2 * h)
+            fd = -(polyline_energy(xp, el, rest, kn, 21, slave=slave)
+                   - polyline_energy(xm, el, rest, kn, 21, slave=slave)) / (2 * h)
             assert fd == pytest.approx(f[k, d], abs=1e-5 * np.abs(f).max())
 
 
@@ -91,7 +98,8 @@ def test_default_penalty_follows_the_thinner_fibre_and_keeps_the_step():
     c.prepare(sys_mixed, m_node)
     assert c.initial_overclosures["count"] > 10
     c.add_forces(0.0, 1e-9, x0, np.zeros_like(x0), np.zeros_like(x0), None)
-    e = polyline_energy(x0, el, rest, c.stiffness_N_m, 21, radii=(R, 0.8 * R), factor=(0.8 / 0.9) ** 2)
+    # (one side: the thinner chain 1, of the smaller contact size)
+    e = polyline_energy(x0, el, rest, c.stiffness_N_m, 21, radii=(R, 0.8 * R), factor=(0.8 / 0.9) ** 2, slave=1)
     assert c.energies()["contact_elastic_J"] == pytest.approx(e, rel=1e-12)
     uniform = NodeChainContact(friction=0.0, damping_ratio=0.0)
     uniform.prepare(make_system(x0, el, rest), np.full(len(x0), 1e-9))
@@ -101,15 +109,20 @@ def test_default_penalty_follows_the_thinner_fibre_and_keeps_the_step():
     assert explicit.stable_dt() == pytest.approx(math.sqrt(0.64 / 0.81) * uniform.stable_dt(), rel=1e-12)
 
 
-def test_entries_hold_every_node_and_partner_chain_in_contact():
+@pytest.mark.parametrize("sides", ["one", "both"])
+def test_entries_hold_every_node_and_partner_chain_in_contact(sides):
     x0, el, rest = wavy_pair(sep=8.5e-6)
-    c = NodeChainContact(friction=0.0)
+    c = NodeChainContact(friction=0.0, sides=sides)
     c.prepare(make_system(x0, el, rest), np.full(len(x0), 1e-9))
     keys = list(zip(c._e_node.tolist(), c._e_chain.tolist()))
     assert keys == sorted(set(keys))  # unique, sorted by node then chain
     assert all(c._node_chain[a] != b for a, b in keys)  # two fibres: no self entries
-    # every node within contact distance of the other fibre has an entry (all of them here)
-    assert {a for a, _ in keys} == set(range(len(x0)))
+    # every node within contact distance of the other fibre has an entry (all of them here;
+    # one side: those of the first fibre, both chains of one size)
+    model_nodes = {int(c._perm_n[a]) for a, _ in keys}
+    assert model_nodes == set(range(21 if sides == "one" else len(x0)))
+    q = c.n_entries
+    assert np.allclose(c._e_w[:q], (1.0 if sides == "one" else 0.5) * c._node_len[c._e_node[:q]] / c._l_med)
 
 
 @pytest.mark.parametrize("mu", [0.0, 0.3])
@@ -356,3 +369,101 @@ def test_memory_order_gives_the_model_order_run_and_states_in_model_numbers(monk
     back = c1.get_state()
     for key, val in st1.items():
         assert np.array_equal(np.asarray(val), np.asarray(back[key])), key
+
+
+def test_one_side_halves_the_entries_and_keeps_the_bundle_run_and_the_step():
+    """``sides="one"`` against ``"both"`` on the overclosed 7-fibre bundle in tension (μ 0.3): half
+    the entries, each pair of fibres seen from one side only, the same step, the same end
+    force and energy balance within the stated tolerances."""
+    s, nn = dense_bundle(compaction=0.95)
+    runs = {}
+    for sides in ("one", "both"):
+        c = NodeChainContact(friction=0.3, sides=sides)
+        bcs = bundle_bcs(7, nn)
+        sim = Simulation(s, bcs, [c], mass_scaling=1e4)
+        sim.run(2e-5, n_records=4)
+        runs[sides] = (sim, c, bcs[1])
+    (s1, c1, rp1), (s2, c2, rp2) = runs["one"], runs["both"]
+    assert c1.stable_dt() == pytest.approx(c2.stable_dt(), rel=1e-12)
+    assert s1.n_steps == s2.n_steps
+    st = c1.get_state()
+    assert st["sides"] == "one"
+    fib = s.element_fibre
+    node_fibre = np.zeros(len(s.x0), int)
+    node_fibre[s.elements[:, 0]] = fib
+    node_fibre[s.elements[:, 1]] = fib
+    seen = set(zip(node_fibre[st["e_node"]].tolist(), st["e_chain"].tolist()))
+    assert seen and not any((b, a) in seen for a, b in seen if a != b)  # one side of each pair
+    assert 0.4 < c1.n_entries / c2.n_entries < 0.6
+    f1 = np.linalg.norm(s1.reaction(rp1)[0])
+    f2 = np.linalg.norm(s2.reaction(rp2)[0])
+    # measured: 0.0478 against 0.0482 N; energy errors 2.4e-3 and 1.6e-3 (the overclosures pushed
+    # apart in 38 steps); nodes 0.29 um apart at most, 0.06 R
+    assert f1 == pytest.approx(f2, rel=0.03)
+    for sim in (s1, s2):
+        assert sim.energies()["energy_balance_error"] < 0.01
+    assert np.abs(s1.x - s2.x).max() < 0.1 * R
+
+
+def test_one_side_keeps_self_contact_and_coarse_partners_and_states_say_their_sides():
+    import solver.node_contact as NC
+
+    w = np.array([[0.5, 0.5, 1.0], [0.5, 0.5, 1.0], [0.0, 0.0, 0.5]])  # chain 2 coarse
+    one = NC._one_side(w, np.array([2.0, 1.0, 9.0]), np.array([0, 1, 2]))
+    assert np.array_equal(one, [[0.5, 0.0, 1.0], [1.0, 0.5, 1.0], [0.0, 0.0, 0.5]])  # chain 1 finer
+    tie = NC._one_side(w, np.array([1.0, 1.0, 9.0]), np.array([5, 3, 2]))
+    assert np.array_equal(tie[:2, :2], [[0.5, 0.0], [1.0, 0.5]])  # a tie: the lower fibre id (3)
+    with pytest.raises(InputError, match="sides"):
+        NodeChainContact(sides="single")
+    x0, el, rest = wavy_pair(sep=8.5e-6)
+    both = NodeChainContact(friction=0.3, sides="both")
+    both.prepare(make_system(x0, el, rest), np.full(len(x0), 1e-9))
+    state = both.get_state()
+    c = NodeChainContact(friction=0.3, sides="one")
+    c.prepare(make_system(x0, el, rest), np.full(len(x0), 1e-9))
+    with pytest.raises(InputError, match='sides = "both"'):
+        c.set_state(state)
+    state.pop("sides")  # (a state from before 2026-12-25: both sides)
+    with pytest.raises(InputError, match='sides = "both"'):
+        c.set_state(state)
+    both.set_state(state)
+    base = {"name": "x", "geometry": {"helix": {"n_fibres": 3, "length_um": 200}},
+            "load": {"kind": "bundle-tension"}}
+    with pytest.raises(InputError, match=r"\[contact\] sides"):
+        scene_from_dict({**base, "contact": {"pairing": "groups", "sides": "one"}})
+    with pytest.raises(InputError, match="'both'"):  # the allowed values are listed
+        scene_from_dict({**base, "contact": {"sides": "two"}})
+    from solver.scenes._common import contact_providers
+
+    sc = scene_from_dict({**base, "contact": {"sides": "both"}})
+    assert contact_providers(sc)[0].sides == "both"
+    assert contact_providers(scene_from_dict({**base, "contact": {}}))[0].sides == "auto"
+    auto = NodeChainContact(friction=0.3)  # nearly parallel fibres: one side
+    auto.prepare(make_system(x0, el, rest), np.full(len(x0), 1e-9))
+    assert auto.sides_used == "one"
+    auto.set_state(state)  # a state from before 2026-12-25: "auto" resumes it with both sides
+    assert auto.sides_used == "both" and auto.n_entries == both.n_entries
+    shear = scene_from_dict({"name": "x", "geometry": {"sve": {"side_length_radii": 8, "replicates": 1}},
+                             "load": {"kind": "sve-shear"}, "contact": {"sides": "one"}})
+    with pytest.raises(InputError, match='sides = "one"'):
+        contact_providers(shear)
+
+
+def test_auto_sides_run_one_side_in_a_yarn_and_both_where_fibres_cross(monkeypatch):
+    """``sides="auto"``: the first list's sampling error decides: the ring-spun phantom yarn's
+    fibres lie within a few degrees of their partners (one side), the helical bundle's ring
+    crosses its straight core at ~18° with 25 um elements (both)."""
+    from pathlib import Path
+
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    from _yarn_scene import ring_spun_case
+    from solver.scenes._geometry import scene_geometry
+    from solver.scenes.yarn_tension import build_tension
+    from tests.solver.test_scenes_tension import _tension
+
+    yarn = ring_spun_case(0.1, contact={"friction": 0.3, "pairing": "node-chain"}).sim.providers[0]
+    assert yarn.sides == "auto" and yarn.sides_used == "one"
+    sc = _tension("bundle-tension", n=7, twist=50.0, mu=0.3, cut=True, length=400.0)
+    bundle = build_tension(sc, scene_geometry(sc)).sim.providers[0]
+    assert bundle.sides_used == "both"
+    assert bundle.get_state()["sides"] == "both"
