@@ -88,6 +88,7 @@ length_um, n_steps, mu, rs, skin, pen = (float(sys.argv[1]), int(sys.argv[2]), s
 contact_threads = sys.argv[9]
 max_min = float(sys.argv[10]) if len(sys.argv) > 10 else math.inf  # wall-time cap of the run on to 30 %
 pairing = sys.argv[11] if len(sys.argv) > 11 else "default"
+sides = sys.argv[12] if len(sys.argv) > 12 else "default"
 d = {"name": "bench", "geometry": {"element_length_um": 15,
      "phantom": {"preset": "ring-spun", "seed": 0, "params": {"n_slices": int(round(length_um / 0.81147))}}},
      "load": {"kind": "yarn-tension", "end_rotation": "restricted", "strain": 0.3, "rate_mm_per_min": 100,
@@ -102,6 +103,8 @@ if mu != "none":
         d["contact"]["skin_um"] = float(skin)
     if pairing != "default":
         d["contact"]["pairing"] = pairing
+    if sides != "default":
+        d["contact"]["sides"] = sides
 t0 = time.perf_counter()
 scene = scene_from_dict(d)
 geo = scene_geometry(scene)
@@ -199,13 +202,13 @@ print(json.dumps({"elements": int(sim.system.n_elements), "fibres": int(geo.n_fi
 
 def measure(length_um: float, steps: int, mu: str, rs: float = 1.0, skin: str = "default", pen: float = 1.0,
             threads: str = "auto", full: bool = False, root: Path = ROOT, contact_threads: str = "default",
-            max_minutes: float = math.inf, pairing: str = "default") -> dict:
+            max_minutes: float = math.inf, pairing: str = "default", sides: str = "default") -> dict:
     """Build the ring-spun yarn of ``length_um`` and time ``steps`` steps in a child process
     (``full``: then run on to 30 % strain, counting and timing the pair-list rebuilds), with the
     code of ``root``."""
     env = {**os.environ, "PYTHONPATH": str(root)}
     p = subprocess.Popen([sys.executable, "-c", _CHILD, str(length_um), str(steps), mu, str(rs), skin, str(pen),
-                          threads, "full" if full else "window", contact_threads, str(max_minutes), pairing],
+                          threads, "full" if full else "window", contact_threads, str(max_minutes), pairing, sides],
                          cwd=root, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     err = []
     for line in p.stderr:  # the run's progress lines, passed on as they come (stdout: one JSON line at the end)
@@ -254,6 +257,9 @@ def main(argv=None) -> int:
     ap.add_argument("--pairing", default="default",
                     help="[contact] pairing values to compare, comma-separated: groups, nodes, "
                          "node-chain (default: the scene default, \"auto\": node-chain)")
+    ap.add_argument("--sides", default="default",
+                    help="[contact] sides values to compare, comma-separated: auto, one, both (default: the "
+                         "scene default, \"auto\": one side in this yarn)")
     ap.add_argument("--code-root", action="append", default=None,
                     help="source tree(s) to benchmark (default this one); several: interleaved, one row each")
     args = ap.parse_args(argv)
@@ -263,6 +269,7 @@ def main(argv=None) -> int:
     skins = [s.strip() for s in args.skin_um.split(",")]
     pens = _floats(args.penalty_scale)
     pairings = [p.strip() for p in args.pairing.split(",")]
+    sides_list = [v.strip() for v in args.sides.split(",")]
     print(f"ring-spun phantom, 15 μm elements, 100 mm/min to 30 %, mass scaling 1e9, μ = {args.mu}, restricted, "
           f"{args.threads} kernels; {args.steps} steps timed after 20 (CPU time of the process, 'us' = μs per step); "
           "projected = steps to 30 % × cost per step + rebuilds")
@@ -274,10 +281,10 @@ def main(argv=None) -> int:
     for L in lengths:
         for rs in rss:
             b = measure(L * 1e3, args.steps, "none", rs, threads=args.threads, root=roots[0])
-            for skin, pen, root, pairing in [(sk, pe, ro, pa) for sk in skins for pe in pens for ro in roots
-                                             for pa in pairings]:
+            for skin, pen, root, pairing, sides in [(sk, pe, ro, pa, si) for sk in skins for pe in pens for ro in roots
+                                                    for pa in pairings for si in sides_list]:
                 c = (measure(L * 1e3, args.steps, args.mu, rs, skin, pen, args.threads, args.full, root,
-                             args.contact_threads, args.max_minutes, pairing)
+                             args.contact_threads, args.max_minutes, pairing, sides)
                      if args.mu != "none" else b)
                 n30 = c["t_end_s"] / c["dt_s"]
                 if "full_rebuilds" in c:
@@ -303,7 +310,7 @@ def main(argv=None) -> int:
                          f" {c['full_rebuild_cpu_s'] / max(c['full_rebuilds'], 1) * 1e3:>10.1f}"
                          f" {c['full_cpu_s'] / 60:>8.2f} {c['full_wall_s'] / 60:>9.2f}" if "full_rebuilds" in c
                          else f" {'-':>7} {'-':>7} {'-':>10} {'-':>8} {'-':>9}")
-                      + f" {root.name:>12} {pairing:>10}"
+                      + f" {root.name:>12} {pairing + ('' if sides == 'default' else '/' + sides):>10}"
                       + (f"  (at the end: strain {c['full_strain']:.3f}, force {c.get('full_force_N', float('nan')):.3f} N, "
                          f"energy error {c['full_energy_err']:.2e}, "
                          f"KE/U {c['full_ke_ratio']:.3g}, peak {c['full_rss_MB']:.0f} MB)" if "full_energy_err" in c else "")

@@ -14,26 +14,32 @@ Model
   so the potential ``sum (w kn / 2) min(g, 0)^2`` is continuous and its gradient (the force) is
   exact: the nearest point's motion does no work. No contact switches on or off at a finite
   depth where the nearest point passes a node or a kink.
-* Sides. ``sides="one"``: between similar chains ``A`` and ``B`` (contact
-  sizes within 2x, :func:`solver.contact.group_side_weights`) only the nodes of one of them
-  are evaluated against the other, with weight 1: those of the finer chain (the smaller contact
-  size, :func:`solver.contact.chain_contact_sizes`; on a tie the lower fibre id). Against a
-  much coarser chain the fine side alone, as before; a chain against its own distant parts from
-  both, 1/2 each. ``sides="both"``: the nodes of ``A`` against ``B`` and those of ``B`` against
-  ``A``, 1/2 each (twice the entries for the same stiffness per unit length; the only choice
-  before 2026-12-25). ``sides="auto"`` (the default) runs one side where the nodes sample the
-  contacts of the first list's element pairs closely (the 99th percentile of the sampling error
-  below, relative to the radii, at most ``_AUTO_ONE_SIDE_SAMPLING`` = 0.02: the ring-spun yarn's
-  0.002-0.007 at 2.7° median angle), else both (a 7-fibre helical bundle at 34-50 turns/cm with
-  25 μm elements: 0.08-0.19, its ring crossing the core at 12-18°). One side loses the
-  contacts that only the other side's nodes find: on that bundle the ring's chord middles press
-  into the straight core between the ring's nodes, and the core's staple pieces carried no load
-  from one side. The weight is times the node's share of the median element length (half
-  the lengths of its elements over the median length): the same stiffness per unit length as
-  the group pairing, with a fibre end carrying half a node's. 3 mm ring-spun yarn, 100 mm/min
-  to 30 %, serial: one side 181,028 entries against 362,298 at the end, 1.53 against 2.39 min
-  CPU, the forces at 5-29.5 % strain within 0.06 %, energy error 2.2e-5 against 1.8e-5
-  (docs/solver.md, "One side of each pair of fibres").
+* Sides, between similar chains ``A`` and ``B`` (contact sizes within 2x,
+  :func:`solver.contact.group_side_weights`):
+
+  - ``sides="one"``: only the nodes of the finer chain against the other, with weight 1 (the
+    smaller contact size of :func:`solver.contact.chain_contact_sizes`; on a tie the lower
+    fibre id);
+  - ``sides="both"``: the nodes of ``A`` against ``B`` and those of ``B`` against ``A``, 1/2
+    each: twice the entries for the same stiffness per unit length (the only choice before
+    2026-12-25);
+  - ``sides="auto"`` (the default): one side where the nodes sample the first list's element
+    pairs closely, else both (also where the first list is empty). The test is the sampling error of the limitation below, relative to
+    the radii: its 99th percentile must be at most ``_AUTO_ONE_SIDE_SAMPLING`` = 0.02. The
+    ring-spun yarn has 0.002-0.007 (2.7° median angle). A 7-fibre helical bundle at 34-50
+    turns/cm with 25 μm elements has 0.08-0.19: its ring crosses the core at 12-18°.
+
+  Against a much coarser chain the fine side runs alone, and a chain against its own distant
+  parts from both sides, 1/2 each, whatever ``sides`` says. One side loses the contacts that only
+  the other side's nodes find. On that bundle the ring's chord middles press into the straight
+  core between the ring's nodes, and from one side the core's staple pieces carried no load.
+  3 mm ring-spun yarn, 100 mm/min to 30 %, serial: one side had 181,028 entries at the end
+  against 362,298, and took 1.53 against 2.39 min CPU. The forces at 5-29.5 % strain agreed
+  within 0.06 %; the energy error was 2.2e-5 against 1.8e-5 (docs/solver.md, "One side of
+  each pair of fibres").
+* Weights: the side weight times the node's share of the median element length (half the
+  lengths of its elements over the median length): the same stiffness per unit length as the
+  group pairing, with a fibre end carrying half a node's.
 * Step: each node's own, ``sqrt(m / (8 w k))`` (:meth:`NodeChainContact.stable_dt`; ``w`` the
   weight both sides would have, which one side's entries carry between them): a fibre end (half
   the stiffness, half the mass) does not shorten it. With the default penalty the
@@ -182,8 +188,8 @@ class NodeChainContact(BeamContact):
     ...                       element_fibre=None, material=SimpleNamespace(E1_Pa=7e9))
     >>> c = NodeChainContact(friction=0.3)
     >>> c.prepare(sys, np.full(4, 1e-9))
-    >>> c.initial_overclosures["count"]
-    4
+    >>> c.initial_overclosures["count"], c.sides_used  # (parallel chains: the first chain's nodes)
+    (2, 'one')
     >>> f = np.zeros((4, 3)); c.add_forces(0.0, 1e-9, x0, np.zeros((4, 3)), f, np.zeros((4, 3)))
     >>> bool(f[2:, 2].sum() > 0 and np.allclose(f.sum(axis=0), 0))
     True
@@ -262,6 +268,8 @@ class NodeChainContact(BeamContact):
         self._chain_r[self._chain] = self._r  # (one contact radius per chain: contact_radius="fibre")
         if self.contact_radius != "fibre":
             raise _input_error('the node-chain contact needs contact_radius="fibre" (one radius per chain)')
+        if self.sides == "auto":  # (decided again for each model prepared)
+            self._sides_used = None
         # both sides' weights (also the step's: one side's entries carry both halves, ``stable_dt``)
         # and one side's; ``_side_weight`` is the one that runs (``sides="auto"``: decided at the
         # first list, ``_install``)
@@ -320,7 +328,7 @@ class NodeChainContact(BeamContact):
         self._g_ref = g_ref
         if self._sides_used is None:  # sides="auto", the first list
             err = _sampling_error(x, self._el, self._r, new)
-            p99 = float(np.percentile(err, 99)) if err.size else 0.0
+            p99 = float(np.percentile(err, 99)) if err.size else math.inf  # (no pairs yet: both)
             self._use_sides("one" if p99 <= _AUTO_ONE_SIDE_SAMPLING else "both")
             from .contact import logger
 

@@ -376,7 +376,8 @@ class ContactConfig:
         run before 2026-12-25). ``"auto"`` (default): one side where the fibres lie nearly
         parallel to their partners (the nodes' sampling error at the pairs' angles, 99th
         percentile, at most 2 % of the radii: a tracked or phantom yarn), else both (a helical
-        bundle whose ring crosses its core at 12-18°); a checkpoint resumes with the sides it ran.
+        bundle whose ring crosses its core at 12-18°, or fibres not touching at the start); a
+        checkpoint resumes with the sides it ran.
         3 mm ring-spun yarn, 100 mm/min to 30 %: one side 1.53 against 2.39 min CPU, the forces
         within 0.06 % (docs/solver.md, "One side of each pair of fibres"). The group pairing is
         ``"both"`` only.

@@ -221,9 +221,12 @@ def test_threads_give_the_serial_forces_and_overclosures_kept_put_no_energy_in()
     assert int(runs[False][2].outputs()["contact_count"]) > 0
 
 
-def test_dense_bundle_with_high_friction_stays_clean(caplog):
+@pytest.mark.parametrize("sides", ["one", "both"])
+@pytest.mark.parametrize("mu,penalty", [(1.0, 1.0), (0.3, 100.0)])
+def test_dense_bundle_with_high_friction_or_stiff_penalty_stays_clean(mu, penalty, sides, caplog):
+    """μ = 1, or the penalty x 100 (the contact's step then sets the run's), from one side or both."""
     s, nn = dense_bundle()
-    c = NodeChainContact(friction=1.0, overclosure="report")
+    c = NodeChainContact(friction=mu, penalty_scale=penalty, overclosure="report", sides=sides)
     with caplog.at_level(logging.WARNING, logger="solver.contact"):
         sim = Simulation(s, bundle_bcs(7, nn), [c], mass_scaling=1e4, damping_per_s=2e5)
     assert "overclosure" in caplog.text
@@ -467,3 +470,7 @@ def test_auto_sides_run_one_side_in_a_yarn_and_both_where_fibres_cross(monkeypat
     bundle = build_tension(sc, scene_geometry(sc)).sim.providers[0]
     assert bundle.sides_used == "both"
     assert bundle.get_state()["sides"] == "both"
+    x0, el, rest = wavy_pair(sep=40e-6)  # nothing within the skin at the start: nothing to judge by
+    apart = NodeChainContact(friction=0.3)
+    apart.prepare(make_system(x0, el, rest), np.full(len(x0), 1e-9))
+    assert apart.n_entries == 0 and apart.sides_used == "both"
