@@ -33,10 +33,10 @@ Model
   parts from both sides, 1/2 each, whatever ``sides`` says. One side loses the contacts that only
   the other side's nodes find. On that bundle the ring's chord middles press into the straight
   core between the ring's nodes, and from one side the core's staple pieces carried no load.
-  3 mm ring-spun yarn, 100 mm/min to 30 %, serial: one side had 181,028 entries at the end
-  against 362,298, and took 1.53 against 2.39 min CPU. The forces at 5-29.5 % strain agreed
-  within 0.06 %; the energy error was 2.2e-5 against 1.8e-5 (docs/solver.md, "One side of
-  each pair of fibres").
+  3 mm ring-spun yarn, 100 mm/min to 30 %: one side had 173,870 entries at 15 % strain
+  against 347,607 and took 2.06 against 3.83 min CPU (1.11 against 2.14 min wall). The force at
+  30 % was 36.592 against 36.596 N, the energy error 2.9e-5 against 2.4e-5 (docs/solver.md,
+  "One side of each pair of fibres").
 * Weights: the side weight times the node's share of the median element length (half the
   lengths of its elements over the median length): the same stiffness per unit length as the
   group pairing, with a fibre end carrying half a node's.

@@ -371,16 +371,16 @@ class ContactConfig:
         less CPU time (docs/solver.md, "Contact: node against partner chain").
     sides : {"auto", "one", "both"}
         With ``"node-chain"``: between two fibres of similar size, the nodes of one of them (the
-        thinner; on a tie the lower fibre id) against the other with weight 1 (``"one"``), or the
+        finer: in a yarn the thinner; on a tie the lower fibre id) against the other with weight 1 (``"one"``), or the
         nodes of each against the other with 1/2 (``"both"``: twice the entries; every node-chain
         run before 2026-12-25). ``"auto"`` (default): one side where the fibres lie nearly
         parallel to their partners (the nodes' sampling error at the pairs' angles, 99th
         percentile, at most 2 % of the radii: a tracked or phantom yarn), else both (a helical
         bundle whose ring crosses its core at 12-18°, or fibres not touching at the start); a
         checkpoint resumes with the sides it ran.
-        3 mm ring-spun yarn, 100 mm/min to 30 %: one side 1.53 against 2.39 min CPU, the forces
-        within 0.06 % (docs/solver.md, "One side of each pair of fibres"). The group pairing is
-        ``"both"`` only.
+        3 mm ring-spun yarn, 100 mm/min to 30 %: one side 1.11 against 2.14 min wall (2.06
+        against 3.83 min CPU), force at 30 % 36.592 against 36.596 N (docs/solver.md, "One side
+        of each pair of fibres"). The group pairing is ``"both"`` only.
     smoothing_um : float, optional
         With ``"groups"``: width (μm) of the soft minimum over the segment pairs of one element
         and one partner fibre, which shares a line contact smoothly among its near-equal pairs
