@@ -287,7 +287,6 @@ class NodeChainContact(BeamContact):
             scale = (np.minimum(rc[:, None], rc[None, :]) / r_med) ** 2
             w_one, w_both = w_one * scale, w_both * scale
         self._weights = {"one": w_one, "both": w_both}
-        self._step_weight = w_both
         self._side_weight = self._weights[self._sides_used or "both"]
         # the element across each end node, in the same chain (-1: a chain end or a branch)
         ent_node = el.ravel()
@@ -519,7 +518,7 @@ class NodeChainContact(BeamContact):
         ok = (self._node_chain >= 0) & (self._m > 0)
         if not (k > 0 and ok.any()):
             return math.inf
-        w_row = self._step_weight.max(axis=1)
+        w_row = self._weights["both"].max(axis=1)
         w_node = w_row[self._node_chain[ok]] * self._node_len[ok] / self._l_med
         live = w_node > 0
         if not live.any():
