@@ -324,11 +324,11 @@ try:  # this tree's phases (serial)
         gmin, cs, dims = B._cell_grid(lo, hi, h, 2)
         T.append(time.perf_counter())
         keys, start, sbox, sseg, sint = B._sort_into_cells(args[0], args[1], args[2], args[4], args[5], args[6], lo, hi,
-                                                           gmin, cs, dims, 2, h)
+                                                           gmin, cs, dims, 2, h, False, args[3])
         T.append(time.perf_counter())
         cap = np.array([12 * n_el + 16]); base = np.array([0, cap[0]]); cn = np.zeros(1, np.int64)
         pa, pb, pg = np.empty(cap[0], np.int64), np.empty(cap[0], np.int64), np.empty(cap[0])
-        B._scan_chunks(np.array([0, n_el]), np.ones(1, np.bool_), args[3], args[7], 64 * 2.2e-16 * x_abs, 2, dims, cs,
+        B._scan_chunks(np.array([0, n_el]), np.ones(1, np.bool_), args[7], 64 * 2.2e-16 * x_abs, 2, dims, cs,
                        h_max, keys, start, sbox, sseg, sint, pa, pb, pg, base, cap, cn)
         T.append(time.perf_counter())
         B._sort_pairs(np.array([0, n_el]), base, cn, pa, pb, pg, n_el)

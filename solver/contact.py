@@ -38,6 +38,15 @@ Model
   then cost a search of their own elements instead of all. Same forces as full rebuilds.
   3 mm ring-spun yarn at 20 % strain, 150 steps: 14 of 17 rebuilds partial (~2,300 of 57,537
   elements searched), broad phase 19.3 -> 12.3 ms per step serial, 15.6 -> 10.2 with threads.
+* Adaptive skins (``adaptive_skin``, the default): each element searched again gets a skin
+  ``s_e`` of its own, ``2 _SKIN_STEPS`` times its recent residual speed (per skin test, since
+  the last build), between ``skin`` and ``_SKIN_MAX_FACTOR skin``; a search lists the pairs
+  within ``(s_i + s_j) / 2`` and gives credits ``s_e / 2``, so the invariant above holds. In the
+  ring-spun yarn's tension run 0.1 % of the elements move 10-100 times faster than the median
+  (0.2-0.6 against 0.002 um per step at 15 %, the same ones from rebuild to rebuild) and used up
+  the one skin every 5-6 steps; with their own skins the list lasts 14-17 steps. Once the
+  translations and the affine map fail, the skin test goes straight to the fitted axial map
+  until the next build.
 * Narrow phase: closest points of the two centreline segments (robust for
   parallel and crossing segments), gap ``g = d - r_i - r_j`` with one contact
   radius per fibre chain (:func:`contact_radii`). With ``pairing="groups"``,
@@ -107,6 +116,11 @@ DAMPING_CALIBRATED = 0.3
 _PARTIAL_MARGIN = 0.25
 #: ... unless more than this share of the elements would be searched: then a full rebuild
 _PARTIAL_MAX_SHARE = 0.1
+#: ``adaptive_skin``: an element searched again gets a skin lasting this many steps at its recent
+#: residual speed (the largest residual per step since the last build, or half the one before) ...
+_SKIN_STEPS = 40
+#: ... between the skin and this many times it
+_SKIN_MAX_FACTOR = 8.0
 #: slabs of the skin test's fitted map (:func:`solver._kernels.contact._axial_map_residuals`) span about
 #: this many median elements along the axis (3 mm ring-spun yarn at 15 %: 5 leaves median element
 #: residuals of 0.013 um per rebuild interval, 20 of 0.019, one affine map 0.10) ...
@@ -382,6 +396,12 @@ class BeamContact:
         Static coefficient; default equal to ``friction``.
     skin_m : float, optional
         Verlet skin [m]; default the mean fibre radius. Larger: fewer rebuilds, more pairs.
+    adaptive_skin : bool, default True
+        Each element searched again gets a skin of its own, sized for ``_SKIN_STEPS`` steps at
+        its recent residual speed, between ``skin_m`` and ``_SKIN_MAX_FACTOR`` times it: the few
+        fast elements of a dynamic run (a whipping fibre end) no longer set the rebuild rate of
+        all (the list is the same kind of Verlet list; only the fast elements list more pairs).
+        False: one skin for all (before 2026-12-25).
     penalty_scale : float, default 1.0
         Multiplies the default penalty stiffness (see :func:`default_stiffness`).
     stiffness_N_m : float, optional
@@ -479,7 +499,7 @@ class BeamContact:
     """
 
     def __init__(self, friction: float = 0.3, *, friction_static: float | None = None,
-                 skin_m: float | None = None, penalty_scale: float = 1.0,
+                 skin_m: float | None = None, adaptive_skin: bool = True, penalty_scale: float = 1.0,
                  stiffness_N_m: float | None = None, tangential_ratio: float = 0.5,
                  damping_ratio: float = 0.1, exclusion_radii: float = 2.0,
                  overclosure: str = "report", overclosure_ramp_s: float | None = None,
@@ -492,6 +512,7 @@ class BeamContact:
         if self.friction_static < self.friction:
             raise _input_error(f"friction_static ({self.friction_static}) must be >= friction ({self.friction})")
         self.skin_m = None if skin_m is None else _positive("skin_m", skin_m)
+        self.adaptive_skin = bool(adaptive_skin)
         self.penalty_scale = _positive("penalty_scale", penalty_scale)
         self._k_user = None if stiffness_N_m is None else _positive("stiffness_N_m", stiffness_N_m)
         self.tangential_ratio = _positive("tangential_ratio", tangential_ratio)
@@ -570,6 +591,10 @@ class BeamContact:
         self._sigma = 1.0  # smallest singular value of the skin test's affine map
         self._mom = np.zeros((6, 3))  # scratch of the skin test
         self._credit = np.full(self._el.shape[0], 0.5 * self._skin)  # skin credits (_credit_margins) [m]
+        self._skin_el = np.full(self._el.shape[0], self._skin)  # each element's skin at its last search [m]
+        self._rate = np.zeros(self._el.shape[0])  # recent residual speed per element [m per step]
+        self._steps_since = 0  # skin tests since the last build
+        self._axial_now = False  # the skin test goes straight to the fitted axial map (till the next build)
         self._margin = np.zeros(self._el.shape[0])  # skin margins now [m]
         self._r_hi = 2.0 * float(self._r.max()) if self._r.size else 0.0
         self._r_lo = 2.0 * float(self._r.min()) if self._r.size else 0.0
@@ -686,12 +711,15 @@ class BeamContact:
     def _skin_test(self, x: np.ndarray, v: np.ndarray, dt: float) -> tuple[float, float]:
         """The Verlet skin test at ``x``, and a (partial) rebuild when it fails; returns the last
         step's second half of damping and friction work [J] booked before its pairs go."""
-        _, self._sigma = _k._affine_skin_test(x, self._x_ref, self._xc, self._minv, self._skin,
-                                              self._r_hi, self._r_lo, self._el, self._node_disp,
-                                              self._disp_el, self._mom)
-        least = _k._credit_margins(self._credit, self._r, self._disp_el, self._sigma, self._margin)
-        if 2.0 * least > _k._SKIN_TOL * self._skin:
-            return 0.0, 0.0
+        self._steps_since += 1
+        if not self._axial_now:  # (once the translations and the affine map failed, till the next build)
+            _, self._sigma = _k._affine_skin_test(x, self._x_ref, self._xc, self._minv, self._skin,
+                                                  self._r_hi, self._r_lo, self._el, self._node_disp,
+                                                  self._disp_el, self._mom)
+            least = _k._credit_margins(self._credit, self._r, self._disp_el, self._sigma, self._margin)
+            if 2.0 * least > _k._SKIN_TOL * self._skin:
+                return 0.0, 0.0
+            self._axial_now = True
         # the fitted map: affine plus a piecewise-linear field along the axis (a stretch that
         # is not uniform along the yarn); its margins decide, and pick the elements to search
         self._sigma = _k._axial_map_residuals(x, self._x_ref, self._xc, self._minv, self._axis, self._z0,
@@ -792,7 +820,8 @@ class BeamContact:
                 "w_prev": self._w_prev, "n_rebuilds": self.n_rebuilds,
                 "p_fd": self._p_fd.copy(), "p_ft": self._p_ft.copy(), "p_n": self._p_n.copy(),
                 "p_s": self._p_s.copy(), "p_t": self._p_t.copy(), "credit": self._credit.copy(),
-                "n_partial_rebuilds": self.n_partial_rebuilds, "pairing": self.pairing}
+                "skin_el": self._skin_el.copy(), "rate": self._rate.copy(), "steps_since": self._steps_since,
+                "axial_now": self._axial_now, "n_partial_rebuilds": self.n_partial_rebuilds, "pairing": self.pairing}
 
     def set_state(self, d: dict) -> None:
         """Restore :meth:`get_state` output (after :meth:`prepare` on the same system)."""
@@ -839,6 +868,14 @@ class BeamContact:
         if credit.shape != self._credit.shape:
             raise _input_error(f"state 'credit' has shape {credit.shape}, expected {self._credit.shape}")
         self._credit[:] = credit
+        # the elements' own skins and speeds (checkpoints from before adaptive skins: one skin)
+        for key, fill in (("skin_el", self._skin), ("rate", 0.0)):
+            val = np.asarray(d.get(key, np.full(self._el.shape[0], fill)), np.float64)
+            if val.shape != self._credit.shape:
+                raise _input_error(f"state {key!r} has shape {val.shape}, expected {self._credit.shape}")
+            getattr(self, "_" + key)[:] = val
+        self._steps_since = int(d.get("steps_since", 0))
+        self._axial_now = bool(d.get("axial_now", False))
 
     @property
     def uses_threads(self) -> bool:
@@ -918,23 +955,25 @@ class BeamContact:
     def _rebuild(self, x: np.ndarray, partial: bool = False) -> None:
         """New pair list at ``x``: full, or (``partial``, margins of this step's skin test in
         ``self._margin``) only the pairs of the elements whose margin ran low searched again."""
+        self._observe_speeds()
         if partial:
-            lim = _PARTIAL_MARGIN * self._skin
-            hot = self._margin < lim  # (margins of the skin test's fitted map)
+            hot = self._margin < _PARTIAL_MARGIN * self._skin_el  # (margins of the skin test's fitted map)
             if hot.sum() <= _PARTIAL_MAX_SHARE * hot.size:
+                self._size_skins(hot)
                 self._partial_rebuild(x, hot)
                 return
+        self._size_skins(None)
         if self._par_rebuild:  # the same list as the serial search
             import numba
 
             nt = numba.get_num_threads()
             with numba.parallel_chunksize(1):  # chunks to whichever thread is free (a shared machine)
-                new, g_ref = _k._build_pairs_gaps(x, self._el, self._r, self._skin, self._fibre, self._s_lo,
+                new, g_ref = _k._build_pairs_gaps(x, self._el, self._r, self._skin_el, self._fibre, self._s_lo,
                                                   self._s_hi, self.exclusion_radii, 2, 8 * nt, True, 12, nt)
         else:
-            new, g_ref = _k._build_pairs_gaps(x, self._el, self._r, self._skin, self._fibre, self._s_lo,
+            new, g_ref = _k._build_pairs_gaps(x, self._el, self._r, self._skin_el, self._fibre, self._s_lo,
                                               self._s_hi, self.exclusion_radii)
-        self._credit[:] = 0.5 * self._skin
+        np.multiply(self._skin_el, 0.5, out=self._credit)
         self._install(new, g_ref, x)
 
     def _partial_rebuild(self, x: np.ndarray, hot: np.ndarray) -> None:
@@ -945,7 +984,7 @@ class BeamContact:
         so the list stays a valid Verlet list with the build at ``x``; the searched ones (and
         every oversize element, which the search marks) get the full ``skin / 2`` again.
         """
-        new_p, new_g = _k._hot_pairs_gaps(x, self._el, self._r, self._skin, self._fibre, self._s_lo, self._s_hi,
+        new_p, new_g = _k._hot_pairs_gaps(x, self._el, self._r, self._skin_el, self._fibre, self._s_lo, self._s_hi,
                                           self.exclusion_radii, hot, self._par_rebuild)  # (marks oversize hot)
         new, g_ref = _k._merge_partial(self._pairs, hot, new_p, new_g, x, self._el, self._r, self._par_rebuild)
         self._partial_credits(hot)
@@ -953,10 +992,34 @@ class BeamContact:
 
     def _partial_credits(self, hot: np.ndarray) -> None:
         """The skin credits after a partial search from ``hot`` (with the oversize elements it
-        marked): the margins for the others, ``skin / 2`` for the searched ones."""
-        np.minimum(self._margin, 0.5 * self._skin, out=self._credit)
-        self._credit[hot] = 0.5 * self._skin
+        marked): the margins for the others, half their skin for the searched ones."""
+        np.minimum(self._margin, 0.5 * self._skin_el, out=self._credit)
+        self._credit[hot] = 0.5 * self._skin_el[hot]
         self.n_partial_rebuilds += 1
+
+    def _observe_speeds(self) -> None:
+        """Each element's recent residual speed [m per step]: its residual since the last build
+        per skin test, or half the speed before, whichever is larger (``adaptive_skin``)."""
+        if self.adaptive_skin and self._steps_since > 0:
+            np.maximum(self._disp_el / self._steps_since, 0.5 * self._rate, out=self._rate)
+        self._steps_since = 0
+        self._axial_now = False
+
+    def _size_skins(self, searched: np.ndarray | None) -> None:
+        """The skins of the elements about to be searched (``searched`` (E,) bool, None: all):
+        ``2 _SKIN_STEPS`` times their recent speed, between the skin and ``_SKIN_MAX_FACTOR``
+        times it, so that half of it (the credit) lasts ``_SKIN_STEPS`` steps (``adaptive_skin``).
+
+        Every pair missing from the list stays farther apart than the sum of the two credits: a
+        search lists each pair within ``(s_i + s_j) / 2`` of the skins the search reads, and an
+        element not searched keeps a credit of at most half its skin."""
+        if not self.adaptive_skin:
+            return
+        want = np.clip(2.0 * _SKIN_STEPS * self._rate, self._skin, _SKIN_MAX_FACTOR * self._skin)
+        if searched is None:
+            self._skin_el[:] = want
+        else:
+            self._skin_el[searched] = want[searched]
 
     def _install(self, new: np.ndarray, g_ref: np.ndarray, x: np.ndarray) -> None:
         """Make ``new`` (gaps ``g_ref`` at ``x``) the pair list, carrying the friction history over."""

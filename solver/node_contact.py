@@ -369,7 +369,7 @@ class NodeChainContact(BeamContact):
         their entries built again. The entries, their order and their history are those of a
         rebuild from the merged list (tested); only the kept entries' bounds are lower.
         """
-        new_p, new_g = _k._hot_pairs_gaps(x, self._el, self._r, self._skin, self._fibre, self._s_lo, self._s_hi,
+        new_p, new_g = _k._hot_pairs_gaps(x, self._el, self._r, self._skin_el, self._fibre, self._s_lo, self._s_hi,
                                           self.exclusion_radii, hot, self._par_rebuild)  # (marks oversize hot)
         pairs, changed, _ = _k._merge_pairs(self._pairs, hot, new_p)
         node_aff, touch = _kn._affected_nodes(changed, self._el, self._node_el)
@@ -568,8 +568,11 @@ class NodeChainContact(BeamContact):
         d = {"pairs": self.pairs, "x_ref": self._model_nodes(self._x_ref), "credit": np.empty_like(self._credit),
              "e_el": self._e_el, "e_damp": self._e_damp, "e_fric": self._e_fric, "e_off": self._e_off,
              "n_rebuilds": self.n_rebuilds, "n_partial_rebuilds": self.n_partial_rebuilds,
-             "pairing": self.pairing, "sides": self._sides_used}
-        d["credit"][self._perm_e] = self._credit
+             "pairing": self.pairing, "sides": self._sides_used, "skin_el": np.empty_like(self._skin_el),
+             "rate": np.empty_like(self._rate), "steps_since": self._steps_since,
+             "axial_now": self._axial_now}
+        for key in ("credit", "skin_el", "rate"):
+            d[key][self._perm_e] = getattr(self, "_" + key)
         d.update(_renumbered_entries({key: getattr(self, "_" + key) for key in _STATE_KEYS},
                                      self._perm_n, self._chain_to_model, self._perm_e))
         return d
@@ -598,7 +601,9 @@ class NodeChainContact(BeamContact):
             raise _input_error(f"state does not fit this model ({n} nodes, {e} elements): "
                                f"{', '.join(bad) or 'x_ref or credit'} out of range or of another shape")
         # into the contact's numbers and order (entries by node, then chain; pairs lexicographic)
-        d = dict(d, x_ref=x_ref[self._perm_n], credit=credit[self._perm_e])
+        d = dict(d, x_ref=x_ref[self._perm_n], credit=credit[self._perm_e],
+                 **{key: np.asarray(d[key], np.float64)[self._perm_e] for key in ("skin_el", "rate")
+                    if key in d and np.shape(d[key]) == (e,)})
         ent = _renumbered_entries(ent, self._inv_n, self._chain_from_model, self._inv_e)
         self._pairs = _renumbered_pairs(pairs, self._inv_e)
         self._g_ref = np.zeros(self._pairs.shape[0])

@@ -358,6 +358,13 @@ class ContactConfig:
         listed, and the list is rebuilt once the motion since the last build could close the
         skin (a bound on the relative motion, see :class:`solver.BeamContact`). Default (none):
         the mean fibre radius. Larger: fewer rebuilds, more listed pairs.
+    adaptive_skin : bool
+        Default true: each element searched again gets a skin of its own, sized for 40 steps at
+        its recent speed relative to the yarn's fitted motion, between ``skin_um`` and 8 times it
+        (``adaptive_skin`` of :class:`solver.BeamContact`). In a dynamic run a few fast fibre
+        pieces (0.1 % of the elements, 10-100 times the median speed) used up the skin of all
+        every 5-6 steps; with their own skins the ring-spun yarn rebuilds about 2.5 times less
+        often. False: one skin for all (every run before 2026-12-25).
     pairing : {"auto", "groups", "nodes", "node-chain"}
         How fibres meet (:meth:`pairing_for`). ``"node-chain"``: each node against the nearest
         point of each partner fibre (:class:`solver.NodeChainContact`; one evaluation per node
@@ -417,9 +424,12 @@ class ContactConfig:
     threads: str = "auto"
     damping_ratio: float = 0.3
     sides: str = "auto"
+    adaptive_skin: bool = True
 
     def __post_init__(self) -> None:
         _num("contact", "skin_um", self.skin_um, lo=0, lo_open=True, unit="μm", allow_none=True)
+        if not isinstance(self.adaptive_skin, bool):
+            raise InputError(f"{_where('contact', 'adaptive_skin')} must be true or false, got {self.adaptive_skin!r}")
         _num("contact", "damping_ratio", self.damping_ratio, lo=0, hi=1, unit="(fraction of critical)")
         _num("contact", "smoothing_um", self.smoothing_um, lo=0, unit="μm", allow_none=True)
         _num("contact", "friction", self.friction, lo=0, hi=2)

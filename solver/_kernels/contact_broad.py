@@ -35,7 +35,8 @@ is the same as the serial one, element for element and bit for bit. Measured tim
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, types
+from numba.extending import overload
 
 from ct2fibre._shared._segment_kernels import PARALLEL_SIN2 as _PARALLEL_SIN2
 from ct2fibre._shared._segment_kernels import segment_closest_params as _closest_params
@@ -48,19 +49,33 @@ _OVERSIZE_FRAC = 0.005
 _BOX_TOL = 1e-9
 
 
+def _per_element(skin, n):
+    """``skin`` [m] as an (n,) array: a scalar (one skin for all) broadcast, an array as it is."""
+    return np.broadcast_to(np.asarray(skin, np.float64), (n,))
+
+
+@overload(_per_element)
+def _per_element_nb(skin, n):
+    if isinstance(skin, types.Array):
+        return lambda skin, n: skin
+    return lambda skin, n: np.full(n, np.float64(skin))
+
+
 @njit(cache=True)
 def _element_boxes(x, elements, radius, skin, lo, hi):
-    """Segment boxes inflated by ``radius + skin / 2`` into ``lo``, ``hi`` (E, 3) [m].
+    """Segment boxes inflated by ``radius + skin / 2`` into ``lo``, ``hi`` (E, 3) [m] (``skin``
+    [m] one for all or (E,) per element).
 
     Returns the largest inflated extent per axis (3,) [m] and the largest coordinate
     magnitude [m] (the scale of the round-off).
     """
     h = np.zeros(3)
     x_abs = 0.0
+    skin_el = _per_element(skin, elements.shape[0])
     for e in range(elements.shape[0]):
         a0 = elements[e, 0]
         a1 = elements[e, 1]
-        inf = radius[e] + 0.5 * skin
+        inf = radius[e] + 0.5 * skin_el[e]
         for d in range(3):
             l = min(x[a0, d], x[a1, d]) - inf
             u = max(x[a0, d], x[a1, d]) + inf
@@ -133,7 +148,7 @@ def _cell_grid(lo, hi, h, reach):
 
 @njit(cache=True)
 def _gather_cells(q_lo, q_hi, x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo, hi, h, order, sbox, sseg,
-                  sint):
+                  sint, skin_el):
     """The search's data of sorted positions ``q_lo <= q < q_hi`` (element ``order[q]``), see
     :func:`_sort_into_cells` (gathered in sorted order: sequential writes, faster than scattered)."""
     for q in range(q_lo, q_hi):
@@ -148,6 +163,7 @@ def _gather_cells(q_lo, q_hi, x, elements, radius, elem_fibre, elem_s_lo, elem_s
         sseg[q, 6] = radius[e]
         sseg[q, 7] = elem_s_lo[e]
         sseg[q, 8] = elem_s_hi[e]
+        sseg[q, 9] = skin_el[e]
         sint[q, 0] = a0
         sint[q, 1] = a1
         sint[q, 2] = elem_fibre[e]
@@ -159,17 +175,18 @@ def _gather_cells(q_lo, q_hi, x, elements, radius, elem_fibre, elem_s_lo, elem_s
 
 
 @njit(cache=True, parallel=True)
-def _gather_cells_par(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo, hi, h, order, sbox, sseg, sint):
+def _gather_cells_par(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo, hi, h, order, sbox, sseg, sint,
+                      skin_el):
     """:func:`_gather_cells` of all positions over numba threads (64 chunks)."""
     n_el = order.shape[0]
     for c in prange(64):
         _gather_cells((c * n_el) // 64, ((c + 1) * n_el) // 64, x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi,
-                      lo, hi, h, order, sbox, sseg, sint)
+                      lo, hi, h, order, sbox, sseg, sint, skin_el)
 
 
 @njit(cache=True)
 def _sort_into_cells(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo, hi, gmin, cs, dims, reach, h,
-                     parallel=False):
+                     parallel=False, skin=0.0):
     """Counting sort of the elements by cell, and the search's data in that order (gathered over
     numba threads if ``parallel``).
 
@@ -177,7 +194,8 @@ def _sort_into_cells(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo, 
     -------
     keys : (E,) cell of each element; start : (cells + 1,) first sorted position of each cell;
     sbox : (E, 6) boxes (lo, hi) in sorted order;
-    sseg : (E, 9) end points (x0, y0, z0, x1, y1, z1), radius, arc range (s_lo, s_hi) in sorted order;
+    sseg : (E, 10) end points (x0, y0, z0, x1, y1, z1), radius, arc range (s_lo, s_hi) and skin
+        (``skin`` [m], one for all or (E,) per element) in sorted order;
     sint : (E, 5) int64 nodes (2), fibre, element index and 1 if the box is oversize (an extent
         above ``h``) in sorted order.
     """
@@ -200,23 +218,26 @@ def _sort_into_cells(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo, 
         order[fill[keys[e]]] = e
         fill[keys[e]] += 1
     sbox = np.empty((n_el, 6))
-    sseg = np.empty((n_el, 9))
+    sseg = np.empty((n_el, 10))
     sint = np.empty((n_el, 5), np.int64)
+    skin_el = _per_element(skin, n_el)
     if parallel:
-        _gather_cells_par(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo, hi, h, order, sbox, sseg, sint)
+        _gather_cells_par(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo, hi, h, order, sbox, sseg, sint,
+                          skin_el)
     else:
         _gather_cells(0, n_el, x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo, hi, h, order, sbox, sseg,
-                      sint)
+                      sint, skin_el)
     return keys, start, sbox, sseg, sint
 
 
 @njit(cache=True)
-def _scan_range(q_lo, q_hi, skin, exclusion_factor, box_tol, reach, dims, cs, h_max, keys, start, sbox, sseg, sint,
+def _scan_range(q_lo, q_hi, exclusion_factor, box_tol, reach, dims, cs, h_max, keys, start, sbox, sseg, sint,
                 pa, pb, pg, base, cap, hot_pos=np.empty(0, np.int64), hot=np.empty(0, np.bool_)):
     """Pairs of the elements at sorted positions ``q_lo <= ii < q_hi`` (with partners later in that
     order, or any partner for an oversize element).
 
-    Each unordered pair whose surfaces are at most ``skin`` apart is found once and written as
+    Each unordered pair whose surfaces are at most ``(s_i + s_j) / 2`` apart (the elements' skins,
+    ``sseg[:, 9]``) is found once and written as
     (lower, higher element) with its gap lower bound (as ``solver._kernels.contact._pair_gaps``)
     into ``pa``, ``pb``, ``pg`` from ``base`` on, at most ``cap``: a pair of two normal elements
     from the one earlier in cell order (``reach`` cells around it cover every partner), a pair
@@ -250,6 +271,7 @@ def _scan_range(q_lo, q_hi, skin, exclusion_factor, box_tol, reach, dims, cs, h_
         ri = sseg[ii, 6]
         sli = sseg[ii, 7]
         shi = sseg[ii, 8]
+        ski = sseg[ii, 9]
         i0 = sint[ii, 0]
         i1 = sint[ii, 1]
         fi = sint[ii, 2]
@@ -280,8 +302,9 @@ def _scan_range(q_lo, q_hi, skin, exclusion_factor, box_tol, reach, dims, cs, h_
                         continue  # itself; a hot normal partner earlier in order finds the pair
                     rq = sseg[q, 6]
                     # Euclidean distance of the segments' own boxes (a lower bound of their distance;
-                    # per axis the inflated boxes' gap plus both inflations r + skin / 2)
-                    lim = ri + rq + skin
+                    # per axis the inflated boxes' gap plus both inflations r + s / 2)
+                    sk = 0.5 * (ski + sseg[q, 9])
+                    lim = ri + rq + sk
                     ux = max(gx + lim, 0.0)
                     uy = max(gy + lim, 0.0)
                     uz = max(gz + lim, 0.0)
@@ -316,7 +339,7 @@ def _scan_range(q_lo, q_hi, skin, exclusion_factor, box_tol, reach, dims, cs, h_
                     ey = (p0y + sa * (p1y - p0y)) - (q0y + tb * (q1y - q0y))
                     ez = (p0z + sa * (p1z - p0z)) - (q0z + tb * (q1z - q0z))
                     g = np.sqrt(ex * ex + ey * ey + ez * ez) - sseg[ia, 6] - sseg[ib, 6]
-                    if g > skin:
+                    if g > sk:
                         continue  # surfaces farther apart than the skin (as contact._surface_distance)
                     # nearly parallel: a lower bound (as contact._pair_gaps)
                     ux = p1x - p0x
@@ -340,14 +363,14 @@ def _scan_range(q_lo, q_hi, skin, exclusion_factor, box_tol, reach, dims, cs, h_
 
 
 @njit(cache=True)
-def _scan_chunks(bounds, todo, skin, exclusion_factor, box_tol, reach, dims, cs, h_max, keys, start, sbox, sseg,
+def _scan_chunks(bounds, todo, exclusion_factor, box_tol, reach, dims, cs, h_max, keys, start, sbox, sseg,
                  sint, pa, pb, pg, chunk_base, chunk_cap, chunk_n):
     """:func:`_scan_range` of each chunk ``c`` with ``todo[c]`` (sorted positions ``bounds[c]`` to
     ``bounds[c + 1]``, output slice ``chunk_base[c]``, ``chunk_cap[c]``) into ``chunk_n[c]``
     (``prange``: serial here, over threads in ``_scan_chunks_par``)."""
     for c in prange(bounds.shape[0] - 1):
         if todo[c]:
-            chunk_n[c] = _scan_range(bounds[c], bounds[c + 1], skin, exclusion_factor, box_tol, reach, dims, cs,
+            chunk_n[c] = _scan_range(bounds[c], bounds[c + 1], exclusion_factor, box_tol, reach, dims, cs,
                                      h_max, keys, start, sbox, sseg, sint, pa, pb, pg, chunk_base[c], chunk_cap[c])
 
 
@@ -439,7 +462,7 @@ def _search_grid(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, re
     h = _extent_quantile(lo, hi, h_max, oversize_frac)  # cells from the bulk of the extents
     gmin, cs, dims = _cell_grid(lo, hi, h, reach)
     keys, start, sbox, sseg, sint = _sort_into_cells(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi,
-                                                     lo, hi, gmin, cs, dims, reach, h, parallel)
+                                                     lo, hi, gmin, cs, dims, reach, h, parallel, skin)
     box_tol = 64.0 * 2.220446049250313e-16 * x_abs  # (round-off of box corners and closest points)
     return cs, dims, h_max, keys, start, sbox, sseg, sint, box_tol
 
@@ -447,7 +470,8 @@ def _search_grid(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, re
 @njit(cache=True)
 def _build_pairs_gaps(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor, reach=2,
                       n_chunks=1, parallel=False, cap_per_el=12, n_parts=2, oversize_frac=_OVERSIZE_FRAC):
-    """Candidate segment pairs whose surfaces are at most ``skin`` apart (Verlet list), with gaps.
+    """Candidate segment pairs whose surfaces are at most ``skin`` apart (Verlet list), with gaps
+    (``skin`` [m] one for all, or (E,) per element: a pair within ``(s_i + s_j) / 2``).
 
     Spatial hashing: boxes inflated by ``radius + skin / 2`` are binned by their centres into a
     grid of cells ``1 / reach`` of the largest box extent along each axis (boxes that overlap have
@@ -499,10 +523,10 @@ def _build_pairs_gaps(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_h
     pg = np.empty(chunk_base[nc])
     while True:
         if parallel:
-            _scan_chunks_par(bounds, todo, skin, exclusion_factor, box_tol, reach, dims, cs, h_max, keys, start,
+            _scan_chunks_par(bounds, todo, exclusion_factor, box_tol, reach, dims, cs, h_max, keys, start,
                              sbox, sseg, sint, pa, pb, pg, chunk_base, chunk_cap, chunk_n)
         else:
-            _scan_chunks(bounds, todo, skin, exclusion_factor, box_tol, reach, dims, cs, h_max, keys, start, sbox,
+            _scan_chunks(bounds, todo, exclusion_factor, box_tol, reach, dims, cs, h_max, keys, start, sbox,
                          sseg, sint, pa, pb, pg, chunk_base, chunk_cap, chunk_n)
         n_fail = 0
         for c in range(nc):
@@ -582,7 +606,7 @@ def _hot_pairs_gaps(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi,
         pa = np.empty(cap, np.int64)
         pb = np.empty(cap, np.int64)
         pg = np.empty(cap)
-        n = _scan_range(0, n_hot, skin, exclusion_factor, box_tol, reach, dims, cs, h_max, keys, start, sbox, sseg,
+        n = _scan_range(0, n_hot, exclusion_factor, box_tol, reach, dims, cs, h_max, keys, start, sbox, sseg,
                         sint, pa, pb, pg, 0, cap, hot_pos, flag) if n_hot > 0 else 0
         if n >= 0:
             break

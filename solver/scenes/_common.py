@@ -67,7 +67,7 @@ def contact_providers(scene: Scene, t_end_s: float = 1.0) -> list:
     c = scene.contact
     pairing = c.pairing_for(scene.load.kind)
     kw = {"friction": c.friction, "penalty_scale": c.penalty_scale, "overclosure": c.overclosure,
-          "pairing": pairing, "damping_ratio": c.damping_ratio}
+          "pairing": pairing, "damping_ratio": c.damping_ratio, "adaptive_skin": c.adaptive_skin}
     if c.threads != "auto":  # (auto: BeamContact's default, threads for large models)
         kw["parallel"] = c.threads == "parallel"
         kw["parallel_rebuild"] = c.threads in ("rebuild", "parallel")

@@ -91,6 +91,30 @@ def test_broad_phase_matches_brute_force(skin):
     assert np.array_equal(got, ref)  # same pairs, same (lexicographic) order
 
 
+def test_broad_phase_with_a_skin_per_element_lists_the_pairs_within_half_their_two_skins():
+    """Per-element skins s_e: each pair whose surfaces are at most (s_i + s_j) / 2 apart, no
+    other, in the same order with either build (serial, chunked over threads) and the hot search."""
+    x, el = random_bundle(12, 15, seed=3)
+    a = system_arrays(make_system(x, el))
+    rng = np.random.default_rng(8)
+    skin = np.where(rng.random(len(el)) < 0.1, 20e-6, 2e-6)  # a few elements with a large skin
+    args = (x, a["elements"], a["radius"], skin, a["fibre"], a["s_lo"], a["s_hi"], 2.0)
+    got = K._build_pairs_gaps(*args)
+    cand = K._brute_force_pairs(x, a["elements"], a["radius"], float(skin.max()), a["fibre"], a["s_lo"],
+                                a["s_hi"], 2.0)
+    s_, t_, d = (np.empty(len(cand)) for _ in range(3))
+    K._segment_distances(x, a["elements"], cand, s_, t_, d)
+    i, j = cand[:, 0], cand[:, 1]
+    ref = cand[d - a["radius"][i] - a["radius"][j] <= 0.5 * (skin[i] + skin[j])]
+    assert np.array_equal(got[0], ref) and len(ref) > 50
+    uniform = K._build_pairs(x, a["elements"], a["radius"], 2e-6, a["fibre"], a["s_lo"], a["s_hi"], 2.0)
+    assert len(ref) > len(uniform)  # the large skins list more
+    _same_list(K._build_pairs_gaps(*args, 2, 5, True, 12, 2), got)
+    hot = rng.random(len(el)) < 0.2
+    sel = hot[got[0][:, 0]] | hot[got[0][:, 1]]
+    _same_list(K._hot_pairs_gaps(*args, hot.copy(), False), (got[0][sel], got[1][sel]))
+
+
 def test_broad_phase_never_misses_a_contact_within_half_skin():
     x, el = random_bundle(10, 12, seed=5)
     a = system_arrays(make_system(x, el))
@@ -446,8 +470,8 @@ def test_gap_bounds_are_lower_bounds_and_skipping_changes_nothing():
 
 
 # ---------------------------------------------------------------- relative (affine) skin test
-def _bundle_contact(x0, el, skin):
-    c = BeamContact(friction=0.3, skin_m=skin, pairing="groups")
+def _bundle_contact(x0, el, skin, adaptive=True):
+    c = BeamContact(friction=0.3, skin_m=skin, pairing="groups", adaptive_skin=adaptive)
     c.prepare(make_system(x0, el), np.full(len(x0), 1e-9))
     return c
 
@@ -683,20 +707,22 @@ def _fast_fibres_motion(x0, el, n_fast, seed):
     return at, fast
 
 
-def test_partial_rebuilds_hold_every_contact_and_give_the_full_rebuilds_forces(monkeypatch):
+@pytest.mark.parametrize("adaptive", [False, True])
+def test_partial_rebuilds_hold_every_contact_and_give_the_full_rebuilds_forces(monkeypatch, adaptive):
     """Fast fibres use the skin up in a few steps while the rest barely moves: the list is then
     rebuilt partially (only the elements short of margin searched again). At every step every
     pair in contact is listed, every pair missing from the list had a gap above the sum of its
     elements' credits at the build (the invariant the skin test relies on), and the forces
-    equal those of a contact that always rebuilds in full."""
+    equal those of a contact that always rebuilds in full with one skin. With adaptive skins
+    the fast fibres' elements get larger skins of their own."""
     import solver.contact as C
 
     x0, el = random_bundle(24, 12, seed=6, length=150e-6, spread=14e-6)
     skin = 3e-6
     a = system_arrays(make_system(x0, el))
     at, fast = _fast_fibres_motion(x0, el, 2, seed=6)
-    full_only = _bundle_contact(x0, el, skin)
-    c = _bundle_contact(x0, el, skin)
+    full_only = _bundle_contact(x0, el, skin, adaptive=False)
+    c = _bundle_contact(x0, el, skin, adaptive=adaptive)
     v = np.zeros_like(x0)
     n_touch = 0
     for step in range(1, 61):
@@ -713,15 +739,53 @@ def test_partial_rebuilds_hold_every_contact_and_give_the_full_rebuilds_forces(m
         n_touch += len(touching)
         assert all(tuple(p) in keys for p in touching), step
         # the invariant at the build: missing pairs had gaps above c_i + c_j
-        allp = K._brute_force_pairs(c._x_ref, a["elements"], c._r, skin, a["fibre"], a["s_lo"], a["s_hi"], 2.0)
+        allp = K._brute_force_pairs(c._x_ref, a["elements"], c._r, C._SKIN_MAX_FACTOR * skin, a["fibre"],
+                                    a["s_lo"], a["s_hi"], 2.0)
         missing = np.array([p for p in map(tuple, allp) if p not in keys], np.int64).reshape(-1, 2)
         if len(missing):
             g = np.zeros(len(missing))
             K._pair_gaps(c._x_ref, a["elements"], c._r, missing, g)
             assert np.all(g > c._credit[missing[:, 0]] + c._credit[missing[:, 1]] - 1e-15), step
-    assert c.n_partial_rebuilds >= 5 and c.n_rebuilds > c.n_partial_rebuilds  # partial ones, and the first full one
+    # partial ones (with adaptive skins the fast fibres' skins last: fewer), and the first full one
+    assert c.n_partial_rebuilds >= (1 if adaptive else 5) and c.n_rebuilds > c.n_partial_rebuilds
     assert full_only.n_partial_rebuilds == 0 and n_touch > 100
-    assert c._credit.min() >= 0.0 and c._credit.max() <= 0.5 * skin
+    assert c._credit.min() >= 0.0 and np.all(c._credit <= 0.5 * c._skin_el)
+    el_fast = fast[el[:, 0]]
+    if adaptive:  # the fast fibres' elements have skins of their own, the slow ones about the skin
+        slow = np.median(c._skin_el[~el_fast])
+        assert np.median(c._skin_el[el_fast]) > 3 * slow and skin <= slow < 2 * skin
+        assert c._skin_el.max() <= C._SKIN_MAX_FACTOR * skin * (1 + 1e-12)
+    else:
+        assert np.all(c._skin_el == skin)
+
+
+def test_adaptive_skins_rebuild_less_often_and_resume_from_a_checkpoint():
+    """The same fast fibres: fewer rebuilds with their own skins, and a contact restored from a
+    state mid-way (skins, speeds and all) goes on with the same lists and forces."""
+    x0, el = random_bundle(24, 12, seed=6, length=150e-6, spread=14e-6)
+    at, _ = _fast_fibres_motion(x0, el, 2, seed=6)
+    v = np.zeros_like(x0)
+    runs = {}
+    for adaptive in (False, True):
+        c = _bundle_contact(x0, el, 3e-6, adaptive=adaptive)
+        for step in range(1, 61):
+            c.add_forces(0.0, 1e-9, at(step), v, np.zeros_like(x0), v)
+            if step == 30:
+                state = c.get_state()
+        runs[adaptive] = c
+    assert runs[True].n_rebuilds < 0.7 * runs[False].n_rebuilds, (runs[True].n_rebuilds, runs[False].n_rebuilds)
+    c = _bundle_contact(x0, el, 3e-6, adaptive=True)
+    c.set_state(state)
+    ref = _bundle_contact(x0, el, 3e-6, adaptive=True)
+    for step in range(1, 61):
+        f_ref = np.zeros_like(x0)
+        ref.add_forces(0.0, 1e-9, at(step), v, f_ref, v)
+        if step > 30:
+            f = np.zeros_like(x0)
+            c.add_forces(0.0, 1e-9, at(step), v, f, v)
+            np.testing.assert_array_equal(f, f_ref)
+            assert np.array_equal(c.pairs, ref.pairs)
+    assert np.array_equal(c._skin_el, ref._skin_el) and c.n_rebuilds == ref.n_rebuilds
 
 
 def _segments(rng, ang):

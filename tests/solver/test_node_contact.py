@@ -270,12 +270,14 @@ def test_bundle_scene_with_node_chain_pairing_matches_groups(tmp_path):
     assert f_n == pytest.approx(f_g, rel=0.05)
 
 
-def test_partial_rebuilds_splice_the_entries_of_a_rebuild_from_the_merged_list(monkeypatch):
+@pytest.mark.parametrize("adaptive", [False, True])
+def test_partial_rebuilds_splice_the_entries_of_a_rebuild_from_the_merged_list(monkeypatch, adaptive):
     """Fast fibres sweeping through a slowly drifting bundle: the node-chain contact rebuilds
     partially, building again only the entries of the nodes whose elements' pairs changed. After
     every step the entries (node, chain), their tracked elements and friction history equal
     those of entries rebuilt from the merged pair list, their gap bounds are lower bounds of
-    the gaps, and the forces are those of a contact that always rebuilds in full."""
+    the gaps, and the forces are those of a contact that always rebuilds in full (with one skin;
+    with adaptive skins the fast fibres' last longer: fewer partial rebuilds)."""
     import solver.contact as C
     import solver._kernels.contact as K
     import solver._kernels.contact_node as KN
@@ -285,8 +287,8 @@ def test_partial_rebuilds_splice_the_entries_of_a_rebuild_from_the_merged_list(m
     sys_ = make_system(x0, el)
     at, _ = _fast_fibres_motion(x0, el, 2, seed=6)
     cs = []
-    for _ in range(2):
-        c = NodeChainContact(friction=0.3, skin_m=3e-6)
+    for adapt in (adaptive, False):
+        c = NodeChainContact(friction=0.3, skin_m=3e-6, adaptive_skin=adapt)
         c.prepare(sys_, np.full(len(x0), 1e-9))
         cs.append(c)
     c, full_only = cs
@@ -313,7 +315,7 @@ def test_partial_rebuilds_splice_the_entries_of_a_rebuild_from_the_merged_list(m
             assert np.all(c._e_g0 <= g0 + 1e-15)
             w = c._side_weight[c._node_chain[node], chain] * (c._node_len[node] / c._l_med)
             assert np.array_equal(w, c._e_w)
-    assert c.n_partial_rebuilds >= 5 and full_only.n_partial_rebuilds == 0 and n_touch > 100
+    assert c.n_partial_rebuilds >= (1 if adaptive else 5) and full_only.n_partial_rebuilds == 0 and n_touch > 100
 
 
 def test_partial_pairs_merge_and_mark_the_pairs_that_changed():
