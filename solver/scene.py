@@ -363,8 +363,9 @@ class ContactConfig:
         its recent speed relative to the yarn's fitted motion, between ``skin_um`` and 8 times it
         (``adaptive_skin`` of :class:`solver.BeamContact`). In a dynamic run a few fast fibre
         pieces (0.1 % of the elements, 10-100 times the median speed) used up the skin of all
-        every 5-6 steps; with their own skins the ring-spun yarn rebuilds about 2.5 times less
-        often. False: one skin for all (every run before 2026-12-25).
+        every 5-6 steps; with their own skins the ring-spun yarn rebuilds 2.2-2.7 times less
+        often, and its 15 mm run to 30 % took 30.5 against 44.4 min (docs/solver.md, "Skins of
+        their own for the fast elements"). False: one skin for all (every run before 2026-12-25).
     pairing : {"auto", "groups", "nodes", "node-chain"}
         How fibres meet (:meth:`pairing_for`). ``"node-chain"``: each node against the nearest
         point of each partner fibre (:class:`solver.NodeChainContact`; one evaluation per node
