@@ -982,7 +982,7 @@ class BeamContact:
         The elements not searched keep their margins as credits: a pair of two of them missing
         from the list has a gap above the sum of its margins now (:func:`_k._credit_margins`),
         so the list stays a valid Verlet list with the build at ``x``; the searched ones (and
-        every oversize element, which the search marks) get the full ``skin / 2`` again.
+        every oversize element, which the search marks) get half their skin again.
         """
         new_p, new_g = _k._hot_pairs_gaps(x, self._el, self._r, self._skin_el, self._fibre, self._s_lo, self._s_hi,
                                           self.exclusion_radii, hot, self._par_rebuild)  # (marks oversize hot)

@@ -171,6 +171,20 @@ def test_contact_pairing_key_reaches_the_contact_provider():
         assert [p.pairing for p in contact_providers(sc, 1.0)] == ["groups"]
 
 
+def test_contact_adaptive_skin_key_reaches_the_contact_provider():
+    from solver.scenes._common import contact_providers
+
+    for pairing in ("groups", "node-chain"):
+        for value in (True, False):
+            sc = scene_from_dict({"geometry": {"helix": {}}, "contact": {"pairing": pairing, "adaptive_skin": value}})
+            (prov,) = contact_providers(sc, 1.0)
+            assert prov.adaptive_skin is value
+    (prov,) = contact_providers(scene_from_dict({"geometry": {"helix": {}}, "contact": {}}), 1.0)
+    assert prov.adaptive_skin is True
+    with pytest.raises(InputError, match=r"\[contact\] adaptive_skin must be true or false"):
+        scene_from_dict({"geometry": {"helix": {}}, "contact": {"adaptive_skin": "yes"}})
+
+
 def test_contact_threads_key_reaches_the_contact_provider():
     from solver.scenes._common import contact_providers
 
