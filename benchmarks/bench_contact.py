@@ -324,7 +324,7 @@ try:  # this tree's phases (serial)
         gmin, cs, dims = B._cell_grid(lo, hi, h, 2)
         T.append(time.perf_counter())
         keys, start, sbox, sseg, sint = B._sort_into_cells(args[0], args[1], args[2], args[4], args[5], args[6], lo, hi,
-                                                           gmin, cs, dims, 2, h, False, args[3])
+                                                           gmin, cs, dims, 2, h, args[3])
         T.append(time.perf_counter())
         cap = np.array([12 * n_el + 16]); base = np.array([0, cap[0]]); cn = np.zeros(1, np.int64)
         pa, pb, pg = np.empty(cap[0], np.int64), np.empty(cap[0], np.int64), np.empty(cap[0])

@@ -956,6 +956,8 @@ class BeamContact:
         """New pair list at ``x``: full, or (``partial``, margins of this step's skin test in
         ``self._margin``) only the pairs of the elements whose margin ran low searched again."""
         self._observe_speeds()
+        self._steps_since = 0  # (the skin test's state of this build)
+        self._axial_now = False
         if partial:
             hot = self._margin < _PARTIAL_MARGIN * self._skin_el  # (margins of the skin test's fitted map)
             if hot.sum() <= _PARTIAL_MAX_SHARE * hot.size:
@@ -1002,8 +1004,6 @@ class BeamContact:
         per skin test, or half the speed before, whichever is larger (``adaptive_skin``)."""
         if self.adaptive_skin and self._steps_since > 0:
             np.maximum(self._disp_el / self._steps_since, 0.5 * self._rate, out=self._rate)
-        self._steps_since = 0
-        self._axial_now = False
 
     def _size_skins(self, searched: np.ndarray | None) -> None:
         """The skins of the elements about to be searched (``searched`` (E,) bool, None: all):

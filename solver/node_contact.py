@@ -160,6 +160,9 @@ def _one_side(side_w: np.ndarray, size_m: np.ndarray, fibre: np.ndarray) -> np.n
     return np.where(shared, np.where(rank[:, None] < rank[None, :], 1.0, 0.0), side_w)
 
 
+#: per-element arrays of the broad phase carried by a checkpoint (in the model's element order)
+_ELEMENT_STATE_KEYS = ("credit", "skin_el", "rate")
+
 #: entry arrays carried by a checkpoint (beside the broad phase's pair list)
 _STATE_KEYS = ("e_node", "e_chain", "e_seg", "e_g0", "e_w", "ut", "slip", "off", "e_fn", "e_fd", "e_ft",
                "e_n", "e_t", "e_live")
@@ -565,13 +568,13 @@ class NodeChainContact(BeamContact):
         """Pair list, entries with their friction history, and energy accumulators, in the
         model's node, element and chain numbers (entries sorted by node, then chain; pairs
         lexicographically)."""
-        d = {"pairs": self.pairs, "x_ref": self._model_nodes(self._x_ref), "credit": np.empty_like(self._credit),
+        d = {"pairs": self.pairs, "x_ref": self._model_nodes(self._x_ref),
              "e_el": self._e_el, "e_damp": self._e_damp, "e_fric": self._e_fric, "e_off": self._e_off,
              "n_rebuilds": self.n_rebuilds, "n_partial_rebuilds": self.n_partial_rebuilds,
-             "pairing": self.pairing, "sides": self._sides_used, "skin_el": np.empty_like(self._skin_el),
-             "rate": np.empty_like(self._rate), "steps_since": self._steps_since,
+             "pairing": self.pairing, "sides": self._sides_used, "steps_since": self._steps_since,
              "axial_now": self._axial_now}
-        for key in ("credit", "skin_el", "rate"):
+        for key in _ELEMENT_STATE_KEYS:
+            d[key] = np.empty_like(getattr(self, "_" + key))
             d[key][self._perm_e] = getattr(self, "_" + key)
         d.update(_renumbered_entries({key: getattr(self, "_" + key) for key in _STATE_KEYS},
                                      self._perm_n, self._chain_to_model, self._perm_e))
@@ -596,14 +599,14 @@ class NodeChainContact(BeamContact):
                                         ("e_chain", ent["e_chain"], self._chain_from_model.shape[0]))
                if val.size and (val.min() < 0 or val.max() >= hi)]
         x_ref = np.asarray(d["x_ref"], np.float64)
-        credit = np.asarray(d.get("credit", np.full(e, 0.5 * self._skin)), np.float64)
-        if bad or x_ref.shape != (n, 3) or credit.shape != (e,):
+        # (a key missing from an older state gets its default in _restore_list_state)
+        per_el = {key: np.asarray(d[key], np.float64) for key in _ELEMENT_STATE_KEYS if key in d}
+        bad += [key for key, val in per_el.items() if val.shape != (e,)]
+        if bad or x_ref.shape != (n, 3):
             raise _input_error(f"state does not fit this model ({n} nodes, {e} elements): "
-                               f"{', '.join(bad) or 'x_ref or credit'} out of range or of another shape")
+                               f"{', '.join(bad) or 'x_ref'} out of range or of another shape")
         # into the contact's numbers and order (entries by node, then chain; pairs lexicographic)
-        d = dict(d, x_ref=x_ref[self._perm_n], credit=credit[self._perm_e],
-                 **{key: np.asarray(d[key], np.float64)[self._perm_e] for key in ("skin_el", "rate")
-                    if key in d and np.shape(d[key]) == (e,)})
+        d = dict(d, x_ref=x_ref[self._perm_n], **{key: val[self._perm_e] for key, val in per_el.items()})
         ent = _renumbered_entries(ent, self._inv_n, self._chain_from_model, self._inv_e)
         self._pairs = _renumbered_pairs(pairs, self._inv_e)
         self._g_ref = np.zeros(self._pairs.shape[0])

@@ -185,8 +185,8 @@ def _gather_cells_par(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo,
 
 
 @njit(cache=True)
-def _sort_into_cells(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo, hi, gmin, cs, dims, reach, h,
-                     parallel=False, skin=0.0):
+def _sort_into_cells(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi, lo, hi, gmin, cs, dims, reach, h, skin,
+                     parallel=False):
     """Counting sort of the elements by cell, and the search's data in that order (gathered over
     numba threads if ``parallel``).
 
@@ -462,7 +462,7 @@ def _search_grid(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, re
     h = _extent_quantile(lo, hi, h_max, oversize_frac)  # cells from the bulk of the extents
     gmin, cs, dims = _cell_grid(lo, hi, h, reach)
     keys, start, sbox, sseg, sint = _sort_into_cells(x, elements, radius, elem_fibre, elem_s_lo, elem_s_hi,
-                                                     lo, hi, gmin, cs, dims, reach, h, parallel, skin)
+                                                     lo, hi, gmin, cs, dims, reach, h, skin, parallel)
     box_tol = 64.0 * 2.220446049250313e-16 * x_abs  # (round-off of box corners and closest points)
     return cs, dims, h_max, keys, start, sbox, sseg, sint, box_tol
 
