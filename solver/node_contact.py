@@ -372,8 +372,7 @@ class NodeChainContact(BeamContact):
         their entries built again. The entries, their order and their history are those of a
         rebuild from the merged list (tested); only the kept entries' bounds are lower.
         """
-        new_p, new_g = _k._hot_pairs_gaps(x, self._el, self._r, self._skin_el, self._fibre, self._s_lo, self._s_hi,
-                                          self.exclusion_radii, hot, self._par_rebuild)  # (marks oversize hot)
+        new_p, new_g = self._hot_search(x, hot)
         pairs, changed, _ = _k._merge_pairs(self._pairs, hot, new_p)
         node_aff, touch = _kn._affected_nodes(changed, self._el, self._node_el)
         sub = _kn._pairs_touching(pairs, touch)

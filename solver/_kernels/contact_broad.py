@@ -364,14 +364,16 @@ def _scan_range(q_lo, q_hi, exclusion_factor, box_tol, reach, dims, cs, h_max, k
 
 @njit(cache=True)
 def _scan_chunks(bounds, todo, exclusion_factor, box_tol, reach, dims, cs, h_max, keys, start, sbox, sseg,
-                 sint, pa, pb, pg, chunk_base, chunk_cap, chunk_n):
-    """:func:`_scan_range` of each chunk ``c`` with ``todo[c]`` (sorted positions ``bounds[c]`` to
-    ``bounds[c + 1]``, output slice ``chunk_base[c]``, ``chunk_cap[c]``) into ``chunk_n[c]``
+                 sint, pa, pb, pg, chunk_base, chunk_cap, chunk_n, hot_pos, hot):
+    """:func:`_scan_range` of each chunk ``c`` with ``todo[c]`` (positions ``bounds[c]`` to
+    ``bounds[c + 1]``: sorted positions, or indices into ``hot_pos`` when it is not empty; output
+    slice ``chunk_base[c]``, ``chunk_cap[c]``) into ``chunk_n[c]``
     (``prange``: serial here, over threads in ``_scan_chunks_par``)."""
     for c in prange(bounds.shape[0] - 1):
         if todo[c]:
             chunk_n[c] = _scan_range(bounds[c], bounds[c + 1], exclusion_factor, box_tol, reach, dims, cs,
-                                     h_max, keys, start, sbox, sseg, sint, pa, pb, pg, chunk_base[c], chunk_cap[c])
+                                     h_max, keys, start, sbox, sseg, sint, pa, pb, pg, chunk_base[c], chunk_cap[c],
+                                     hot_pos, hot)
 
 
 #: :func:`_scan_chunks` over numba threads.
@@ -452,6 +454,78 @@ _sort_pairs_par = parallel_twin(_sort_pairs, "_sort_pairs_par")
 
 
 @njit(cache=True)
+def _scan_all(n_items, n_chunks, cap_per_el, parallel, exclusion_factor, box_tol, reach, dims, cs, h_max, keys,
+              start, sbox, sseg, sint, hot_pos, hot):
+    """:func:`_scan_range` over ``n_items`` positions (sorted positions, or the ``hot_pos`` of a
+    partial build) cut into ``n_chunks`` chunks, each into its own slice of the output with room
+    for ``cap_per_el`` pairs per position; a chunk that overflows is searched again with twice the
+    room. ``parallel``: the chunks over numba threads. Returns ``(chunk_base, chunk_n, pa, pb, pg)``
+    for :func:`_sorted_pairs`."""
+    nc = max(1, min(n_chunks, n_items))
+    bounds = np.empty(nc + 1, np.int64)
+    for c in range(nc + 1):
+        bounds[c] = (c * n_items) // nc
+    chunk_cap = np.empty(nc, np.int64)
+    for c in range(nc):
+        chunk_cap[c] = cap_per_el * (bounds[c + 1] - bounds[c]) + 16
+    chunk_base = np.zeros(nc + 1, np.int64)
+    for c in range(nc):
+        chunk_base[c + 1] = chunk_base[c] + chunk_cap[c]
+    chunk_n = np.zeros(nc, np.int64)
+    todo = np.ones(nc, np.bool_)
+    pa = np.empty(chunk_base[nc], np.int64)
+    pb = np.empty(chunk_base[nc], np.int64)
+    pg = np.empty(chunk_base[nc])
+    while True:
+        if parallel:
+            _scan_chunks_par(bounds, todo, exclusion_factor, box_tol, reach, dims, cs, h_max, keys, start,
+                             sbox, sseg, sint, pa, pb, pg, chunk_base, chunk_cap, chunk_n, hot_pos, hot)
+        else:
+            _scan_chunks(bounds, todo, exclusion_factor, box_tol, reach, dims, cs, h_max, keys, start, sbox,
+                         sseg, sint, pa, pb, pg, chunk_base, chunk_cap, chunk_n, hot_pos, hot)
+        n_fail = 0
+        for c in range(nc):
+            todo[c] = chunk_n[c] < 0
+            n_fail += todo[c]
+        if n_fail == 0:
+            return chunk_base, chunk_n, pa, pb, pg
+        # the chunks that overflowed get twice the room and are searched again; the others' pairs move
+        new_cap = chunk_cap.copy()
+        new_base = np.zeros(nc + 1, np.int64)
+        for c in range(nc):
+            if todo[c]:
+                new_cap[c] *= 2
+            new_base[c + 1] = new_base[c] + new_cap[c]
+        na = np.empty(new_base[nc], np.int64)
+        nb = np.empty(new_base[nc], np.int64)
+        ng = np.empty(new_base[nc])
+        for c in range(nc):
+            if not todo[c]:
+                m = chunk_n[c]
+                na[new_base[c]:new_base[c] + m] = pa[chunk_base[c]:chunk_base[c] + m]
+                nb[new_base[c]:new_base[c] + m] = pb[chunk_base[c]:chunk_base[c] + m]
+                ng[new_base[c]:new_base[c] + m] = pg[chunk_base[c]:chunk_base[c] + m]
+        pa = na
+        pb = nb
+        pg = ng
+        chunk_cap = new_cap
+        chunk_base = new_base
+
+
+@njit(cache=True)
+def _sorted_pairs(chunk_base, chunk_n, pa, pb, pg, n_el, n_parts, parallel):
+    """The chunks' pairs of :func:`_scan_all` in lexicographic order (:func:`_sort_pairs`; with
+    ``parallel``, ``n_parts`` ranges of first elements over threads): ``(pairs (P, 2), gaps (P,))``."""
+    n_parts = max(1, min(n_parts, n_el)) if parallel else 1
+    parts = np.empty(n_parts + 1, np.int64)
+    for t in range(n_parts + 1):
+        parts[t] = (t * n_el) // n_parts
+    if parallel:
+        return _sort_pairs_par(parts, chunk_base, chunk_n, pa, pb, pg, n_el)
+    return _sort_pairs(parts, chunk_base, chunk_n, pa, pb, pg, n_el)
+
+
+@njit(cache=True)
 def _search_grid(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, reach, parallel, oversize_frac):
     """Boxes inflated by ``radius + skin / 2``, the cell grid and the search's data in cell order
     (:func:`_sort_into_cells`): ``(cs, dims, h_max, keys, start, sbox, sseg, sint, box_tol)``."""
@@ -506,62 +580,10 @@ def _build_pairs_gaps(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_h
         return np.empty((0, 2), np.int64), np.empty(0)
     cs, dims, h_max, keys, start, sbox, sseg, sint, box_tol = _search_grid(
         x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, reach, parallel, oversize_frac)
-    nc = max(1, min(n_chunks, n_el))
-    bounds = np.empty(nc + 1, np.int64)
-    for c in range(nc + 1):
-        bounds[c] = (c * n_el) // nc
-    chunk_cap = np.empty(nc, np.int64)
-    for c in range(nc):
-        chunk_cap[c] = cap_per_el * (bounds[c + 1] - bounds[c]) + 16
-    chunk_base = np.zeros(nc + 1, np.int64)
-    for c in range(nc):
-        chunk_base[c + 1] = chunk_base[c] + chunk_cap[c]
-    chunk_n = np.zeros(nc, np.int64)
-    todo = np.ones(nc, np.bool_)
-    pa = np.empty(chunk_base[nc], np.int64)
-    pb = np.empty(chunk_base[nc], np.int64)
-    pg = np.empty(chunk_base[nc])
-    while True:
-        if parallel:
-            _scan_chunks_par(bounds, todo, exclusion_factor, box_tol, reach, dims, cs, h_max, keys, start,
-                             sbox, sseg, sint, pa, pb, pg, chunk_base, chunk_cap, chunk_n)
-        else:
-            _scan_chunks(bounds, todo, exclusion_factor, box_tol, reach, dims, cs, h_max, keys, start, sbox,
-                         sseg, sint, pa, pb, pg, chunk_base, chunk_cap, chunk_n)
-        n_fail = 0
-        for c in range(nc):
-            todo[c] = chunk_n[c] < 0
-            n_fail += todo[c]
-        if n_fail == 0:
-            break
-        # the chunks that overflowed get twice the room and are searched again; the others' pairs move
-        new_cap = chunk_cap.copy()
-        new_base = np.zeros(nc + 1, np.int64)
-        for c in range(nc):
-            if todo[c]:
-                new_cap[c] *= 2
-            new_base[c + 1] = new_base[c] + new_cap[c]
-        na = np.empty(new_base[nc], np.int64)
-        nb = np.empty(new_base[nc], np.int64)
-        ng = np.empty(new_base[nc])
-        for c in range(nc):
-            if not todo[c]:
-                m = chunk_n[c]
-                na[new_base[c]:new_base[c] + m] = pa[chunk_base[c]:chunk_base[c] + m]
-                nb[new_base[c]:new_base[c] + m] = pb[chunk_base[c]:chunk_base[c] + m]
-                ng[new_base[c]:new_base[c] + m] = pg[chunk_base[c]:chunk_base[c] + m]
-        pa = na
-        pb = nb
-        pg = ng
-        chunk_cap = new_cap
-        chunk_base = new_base
-    n_parts = max(1, min(n_parts, n_el)) if parallel else 1
-    parts = np.empty(n_parts + 1, np.int64)
-    for t in range(n_parts + 1):
-        parts[t] = (t * n_el) // n_parts
-    if parallel:
-        return _sort_pairs_par(parts, chunk_base, chunk_n, pa, pb, pg, n_el)
-    return _sort_pairs(parts, chunk_base, chunk_n, pa, pb, pg, n_el)
+    chunk_base, chunk_n, pa, pb, pg = _scan_all(n_el, n_chunks, cap_per_el, parallel, exclusion_factor, box_tol,
+                                                reach, dims, cs, h_max, keys, start, sbox, sseg, sint,
+                                                np.empty(0, np.int64), np.empty(0, np.bool_))
+    return _sorted_pairs(chunk_base, chunk_n, pa, pb, pg, n_el, n_parts, parallel)
 
 
 @njit(cache=True)
@@ -572,7 +594,7 @@ def _build_pairs(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, ex
 
 @njit(cache=True)
 def _hot_pairs_gaps(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi, exclusion_factor, hot, parallel=False,
-                    reach=2, oversize_frac=_OVERSIZE_FRAC):
+                    reach=2, oversize_frac=_OVERSIZE_FRAC, n_chunks=1, n_parts=2):
     """The pairs of :func:`_build_pairs_gaps` that involve a hot element (a partial rebuild).
 
     ``hot`` (E,) bool: the elements to search from; on return every oversize element is marked
@@ -580,7 +602,8 @@ def _hot_pairs_gaps(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi,
     The grid is built as for the full list; the search runs only from the hot elements, to every
     partner within the skin. Returns ``(pairs (P_hot, 2), gaps (P_hot,))`` sorted as the full list:
     exactly the full list's pairs with a hot element, with the same gaps. ``parallel``: the
-    grid's data gathered over numba threads (the search itself is serial: few elements).
+    grid's data gathered, the hot elements searched in ``n_chunks`` chunks and their pairs sorted
+    in ``n_parts`` ranges over numba threads (the same result as serial, bit for bit).
     """
     n_el = elements.shape[0]
     if n_el == 0:
@@ -601,16 +624,8 @@ def _hot_pairs_gaps(x, elements, radius, skin, elem_fibre, elem_s_lo, elem_s_hi,
         if flag[q]:
             hot_pos[m] = q
             m += 1
-    cap = 24 * n_hot + 16
-    while True:
-        pa = np.empty(cap, np.int64)
-        pb = np.empty(cap, np.int64)
-        pg = np.empty(cap)
-        n = _scan_range(0, n_hot, exclusion_factor, box_tol, reach, dims, cs, h_max, keys, start, sbox, sseg,
-                        sint, pa, pb, pg, 0, cap, hot_pos, flag) if n_hot > 0 else 0
-        if n >= 0:
-            break
-        cap *= 2
-    parts = np.zeros(2, np.int64)
-    parts[1] = n_el
-    return _sort_pairs(parts, np.zeros(1, np.int64), np.full(1, n, np.int64), pa, pb, pg, n_el)
+    if n_hot == 0:
+        return np.empty((0, 2), np.int64), np.empty(0)
+    chunk_base, chunk_n, pa, pb, pg = _scan_all(n_hot, n_chunks, 24, parallel, exclusion_factor, box_tol, reach,
+                                                dims, cs, h_max, keys, start, sbox, sseg, sint, hot_pos, flag)
+    return _sorted_pairs(chunk_base, chunk_n, pa, pb, pg, n_el, n_parts, parallel)

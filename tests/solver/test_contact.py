@@ -112,7 +112,8 @@ def test_broad_phase_with_a_skin_per_element_lists_the_pairs_within_half_their_t
     _same_list(K._build_pairs_gaps(*args, 2, 5, True, 12, 2), got)
     hot = rng.random(len(el)) < 0.2
     sel = hot[got[0][:, 0]] | hot[got[0][:, 1]]
-    _same_list(K._hot_pairs_gaps(*args, hot.copy(), False), (got[0][sel], got[1][sel]))
+    for par, n_chunks in ((False, 1), (False, 7), (True, 7)):
+        _same_list(K._hot_pairs_gaps(*args, hot.copy(), par, 2, 0.005, n_chunks, 2), (got[0][sel], got[1][sel]))
 
 
 def test_broad_phase_never_misses_a_contact_within_half_skin():
@@ -679,10 +680,10 @@ def test_hot_search_gives_the_full_lists_pairs_of_hot_elements(n_across):
     full = K._build_pairs_gaps(*args)
     rng = np.random.default_rng(4)
     for share in (0.0, 0.02, 0.3, 1.0):
-        for par in (False, True):
+        for par, n_chunks in ((False, 1), (True, 1), (False, 5), (True, 9)):  # (serial and threaded chunks)
             hot = rng.random(len(el)) < share
             asked = hot.copy()
-            got = K._hot_pairs_gaps(*args, hot, par)
+            got = K._hot_pairs_gaps(*args, hot, par, 2, 0.005, n_chunks, 3)
             assert np.all(hot[asked])  # the asked ones stay marked
             if n_across:
                 assert np.all(hot[len(el) - n_across:])  # the oversize ones are added
