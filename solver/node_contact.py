@@ -487,7 +487,8 @@ class NodeChainContact(BeamContact):
     def _internal(self, a: np.ndarray, name: str) -> np.ndarray:
         """Node array ``a`` (N, 3) in the contact's memory order (pooled: overwritten next step)."""
         out = self._pooled("own_" + name, (self._perm_n.shape[0], 3), np.float64, None)
-        np.take(np.asarray(a, np.float64), self._perm_n, axis=0, out=out)
+        (_kn._gather_rows_par if self._par else _kn._gather_rows)(
+            np.ascontiguousarray(a, np.float64), self._perm_n, out)
         return out
 
     def _model_nodes(self, a: np.ndarray) -> np.ndarray:

@@ -159,6 +159,22 @@ def _transfer_entries(old_node, old_chain, old_seg, old_ut, old_slip, old_off,
 
 
 @njit(cache=True)
+def _gather_rows(a, perm, out):
+    """``out[i] = a[perm[i]]`` for (N, 3) node arrays: the model's nodes in the contact's order
+    (``prange``: threads in ``_gather_rows_par``). 15 mm ring-spun yarn (288k nodes, a random
+    order): 0.46 ms serial, 0.30 threaded, against 4.7 ms for ``np.take(a, perm, axis=0)``."""
+    for i in prange(perm.shape[0]):
+        p = perm[i]
+        out[i, 0] = a[p, 0]
+        out[i, 1] = a[p, 1]
+        out[i, 2] = a[p, 2]
+
+
+#: :func:`_gather_rows` over numba threads.
+_gather_rows_par = parallel_twin(_gather_rows, "_gather_rows_par")
+
+
+@njit(cache=True)
 def _chain_rho(disp_el, elem_chain, out):
     """Largest element residual displacement per chain [m] (``out`` (n_chain,), overwritten): a
     bound on every point of the chain (an element's residual covers its points, not only its nodes)."""
