@@ -715,8 +715,8 @@ class BeamContact:
         if not self._axial_now:  # (once the translations and the affine map failed, till the next build)
             _, self._sigma = _k._affine_skin_test(x, self._x_ref, self._xc, self._minv, self._skin,
                                                   self._r_hi, self._r_lo, self._el, self._node_disp,
-                                                  self._disp_el, self._mom)
-            least = _k._credit_margins(self._credit, self._r, self._disp_el, self._sigma, self._margin)
+                                                  self._disp_el, self._mom, self._par)
+            least = _k._credit_margins(self._credit, self._r, self._disp_el, self._sigma, self._margin, self._par)
             if 2.0 * least > _k._SKIN_TOL * self._skin:
                 return 0.0, 0.0
             self._axial_now = True
@@ -724,8 +724,8 @@ class BeamContact:
         # is not uniform along the yarn); its margins decide, and pick the elements to search
         self._sigma = _k._axial_map_residuals(x, self._x_ref, self._xc, self._minv, self._axis, self._z0,
                                               self._zh, self._n_slab, self._el, self._node_disp,
-                                              self._disp_el, self._mom)
-        least = _k._credit_margins(self._credit, self._r, self._disp_el, self._sigma, self._margin)
+                                              self._disp_el, self._mom, self._par)
+        least = _k._credit_margins(self._credit, self._r, self._disp_el, self._sigma, self._margin, self._par)
         if 2.0 * least > _k._SKIN_TOL * self._skin:
             return 0.0, 0.0
         pending = self._pending_work(v, dt)

@@ -895,6 +895,37 @@ def test_scatter_in_parts_adds_the_same_forces_serial_and_threaded():
     np.testing.assert_allclose(out[0][0].sum(axis=0), 0.5 * x.shape[0], rtol=1e-12)  # internal forces
 
 
+@pytest.mark.parametrize("n_nodes", [5, 40, 3001])
+def test_skin_test_over_threads_gives_the_serial_bits(n_nodes):
+    """The skin test's passes run over fixed node and element ranges: threaded, the same
+    bounds, sigmas, residuals and margins as serial, bit for bit (also with fewer nodes than ranges)."""
+    rng = np.random.default_rng(n_nodes)
+    x0 = np.column_stack([rng.normal(0, 50e-6, n_nodes), rng.normal(0, 50e-6, n_nodes),
+                          np.linspace(0, 2e-3, n_nodes)])
+    el = np.column_stack([np.arange(n_nodes - 1), np.arange(1, n_nodes)]).astype(np.int64)
+    x = x0 * [1 - 3e-4, 1 - 3e-4, 1 + 1e-3] + rng.normal(size=x0.shape) * 0.05e-6
+    x[:, 2] += 0.4e-6 * np.sin(x0[:, 2] / 150e-6)
+    xc = x0.mean(0)
+    d = x0 - xc
+    minv, axis = np.linalg.pinv(d.T @ d), np.array([0.0, 0.0, 1.0])
+    z = d @ axis
+    out = {}
+    for par in (False, True):
+        got = []
+        for skin in (5e-6, 0.2e-6):  # (the translations pass; the affine fit is needed)
+            nd, de = np.zeros(n_nodes), np.zeros(len(el))
+            got += [K._affine_skin_test(x, x0, xc, minv, skin, 10e-6, 8e-6, el, nd, de, np.zeros((6, 3)), par), nd, de]
+        nd, de = np.zeros(n_nodes), np.zeros(len(el))
+        got += [K._axial_map_residuals(x, x0, xc, minv, axis, z.min(), np.ptp(z) / 7, 7, el, nd, de,
+                                       np.zeros((6, 3)), par), nd, de]
+        margin = np.zeros(len(el))
+        got += [K._credit_margins(np.full(len(el), 1e-6), np.full(len(el), 5e-6), de, 0.999, margin, par), margin]
+        out[par] = got
+    for a, b in zip(out[False], out[True]):
+        assert np.array_equal(np.asarray(a), np.asarray(b))
+    assert out[False][0][1] == 1.0 and out[False][3][1] < 1.0  # translations kept; then the affine fit
+
+
 def test_axial_map_bounds_every_pair_under_a_strain_wave():
     """The skin test's fitted map (affine plus a piecewise-linear field along the axis) on a
     bundle stretched non-uniformly along it (a strain wave, a lateral wave, contraction and
