@@ -28,7 +28,9 @@ into fixed arrays (growing an array inside it made it ~2x slower).
 Threads (``parallel=True``): the elements in cell order are cut into chunks searched over numba
 threads, each into its own slice of the output (a chunk that overflows is searched again with
 twice the room), and the pairs are sorted by ranges of first elements, one per thread; the list
-is the same as the serial one, element for element and bit for bit. Measured times:
+is the same as the serial one, element for element and bit for bit. The partial rebuild's
+search from the hot elements (``_hot_pairs_gaps``) runs the same way over chunks of the hot
+elements (15 mm ring-spun yarn, 12-20k hot elements of 288k: 114.6 -> 73.9 ms). Measured times:
 ``benchmarks/bench_contact.py --tables R``.
 """
 
