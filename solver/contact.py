@@ -15,14 +15,14 @@ Model
   whichever bounds better): with ``sigma`` the smallest singular value of F and
   ``rho`` the largest node residual, no gap of a pair missing from the list can
   be negative while ``sigma skin - (1 - sigma) R_hi - 2 rho > 0`` (derivation:
-  :func:`solver._kernels.contact._affine_skin_test`). A uniformly stretched
+  :func:`solver._kernels.contact_skin._affine_skin_test`). A uniformly stretched
   yarn then keeps its list; the old test (every node within ``skin/2`` of a
   common translation) is the case F = I. (On the ring-spun yarn's tension run
   the rebuild count is about unchanged: relative motion of neighbouring fibres in
   the dynamic run, not the stretch, uses the skin; ``bench_yarn_tension.py``.)
   When the translations fail, the fitted map adds to the affine fit a field
   piecewise linear along the reference's principal axis (slabs of about five
-  elements: :func:`solver._kernels.contact._axial_map_residuals`), which follows a
+  elements: :func:`solver._kernels.contact_skin._axial_map_residuals`), which follows a
   stretch that varies along the yarn (the strain wave from the pulled ends) and
   leaves the bulk of the elements ~5x smaller residuals. Each step, a pair whose bound
   ``sigma (g_ref + R) - R - rho_i - rho_j`` from its gap at the build is still
@@ -32,7 +32,7 @@ Model
   the list holds while every margin ``sigma c_e + (sigma - 1) r_e - rho_e`` is positive. When
   one runs out, only the elements whose margin fell below a quarter of the skin (and every
   oversize element) are searched again, if they are at most a tenth of all; the others keep
-  their pairs and their margins as credits (:func:`solver._kernels.contact._credit_margins`),
+  their pairs and their margins as credits (:func:`solver._kernels.contact_skin._credit_margins`),
   else the list is rebuilt in full. (:class:`solver.NodeChainContact` then builds again only
   the entries of nodes whose elements' pairs changed.) A few fast fibres (a stretched yarn's largest residuals)
   then cost a search of their own elements instead of all. Same forces as full rebuilds.
@@ -121,7 +121,7 @@ _PARTIAL_MAX_SHARE = 0.1
 _SKIN_STEPS = 40
 #: ... between the skin and this many times it
 _SKIN_MAX_FACTOR = 8.0
-#: slabs of the skin test's fitted map (:func:`solver._kernels.contact._axial_map_residuals`) span about
+#: slabs of the skin test's fitted map (:func:`solver._kernels.contact_skin._axial_map_residuals`) span about
 #: this many median elements along the axis (3 mm ring-spun yarn at 15 %: 5 leaves median element
 #: residuals of 0.013 um per rebuild interval, 20 of 0.019, one affine map 0.10) ...
 _SLAB_ELEMENTS = 5

@@ -7,7 +7,7 @@ half the extent along each axis that all but 0.5 % of the boxes stay within), a 
 cell, a 5 x 5 x 5-cell search for partners later in cell order and a counting sort of the pairs
 on their first element (an insertion sort of each element's few partners): O(E + P + cells),
 never all-pairs, no comparison sort. Run only when the relative skin test fails (Verlet list;
-``solver._kernels.contact._affine_skin_test``). Before (a449530), on the ring-spun yarn at 3 mm
+``solver._kernels.contact_skin._affine_skin_test``). Before (a449530), on the ring-spun yarn at 3 mm
 (57,537 elements, 460,384 pairs; serial): boxes 1.5, cell sort 3.5, search 95, pair sort 13 ms.
 
 What the search reads per candidate is copied once into arrays in cell order (box, end points,
