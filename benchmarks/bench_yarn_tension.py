@@ -58,7 +58,8 @@ The 3 mm yarn to 30 % with the soft minimum: complete, 5,333 steps, 455 rebuilds
 Latest, 2026-12-25 (``--lengths-mm 15 --full --steps 50 --max-minutes 55``, alone on the machine,
 then the same with ``--code-root`` on 06d3c8b): the complete 15 mm run to 30 % in **22.13 min**
 wall (41.43 min CPU) against 24.26 (42.78) for 06d3c8b, 17,406 steps, 1,385 rebuilds, force at
-30 % 32.794 N, energy error 9.96e-6, peak 1,260 MB (docs/solver.md, "Threads in the skin test").
+30 % 32.794 N, energy error 9.96e-6, peak 1,260 MB (with the kernels' compile: a stale numba cache;
+docs/solver.md, "Threads in the skin test").
 
 Usage::
 
