@@ -329,7 +329,8 @@ try:  # this tree's phases (serial)
         cap = np.array([12 * n_el + 16]); base = np.array([0, cap[0]]); cn = np.zeros(1, np.int64)
         pa, pb, pg = np.empty(cap[0], np.int64), np.empty(cap[0], np.int64), np.empty(cap[0])
         B._scan_chunks(np.array([0, n_el]), np.ones(1, np.bool_), args[7], 64 * 2.2e-16 * x_abs, 2, dims, cs,
-                       h_max, keys, start, sbox, sseg, sint, pa, pb, pg, base, cap, cn)
+                       h_max, keys, start, sbox, sseg, sint, pa, pb, pg, base, cap, cn, np.empty(0, np.int64),
+                       np.empty(0, np.bool_))
         T.append(time.perf_counter())
         B._sort_pairs(np.array([0, n_el]), base, cn, pa, pb, pg, n_el)
         T.append(time.perf_counter())

@@ -965,16 +965,7 @@ class BeamContact:
                 self._partial_rebuild(x, hot)
                 return
         self._size_skins(None)
-        if self._par_rebuild:  # the same list as the serial search
-            import numba
-
-            nt = numba.get_num_threads()
-            with numba.parallel_chunksize(1):  # chunks to whichever thread is free (a shared machine)
-                new, g_ref = _k._build_pairs_gaps(x, self._el, self._r, self._skin_el, self._fibre, self._s_lo,
-                                                  self._s_hi, self.exclusion_radii, 2, 8 * nt, True, 12, nt)
-        else:
-            new, g_ref = _k._build_pairs_gaps(x, self._el, self._r, self._skin_el, self._fibre, self._s_lo,
-                                              self._s_hi, self.exclusion_radii)
+        new, g_ref = self._search(_k._build_pairs_gaps, x)
         np.multiply(self._skin_el, 0.5, out=self._credit)
         self._install(new, g_ref, x)
 
@@ -986,22 +977,24 @@ class BeamContact:
         so the list stays a valid Verlet list with the build at ``x``; the searched ones (and
         every oversize element, which the search marks) get half their skin again.
         """
-        new_p, new_g = self._hot_search(x, hot)
+        new_p, new_g = self._search(_k._hot_pairs_gaps, x, hot)  # (marks oversize hot)
         new, g_ref = _k._merge_partial(self._pairs, hot, new_p, new_g, x, self._el, self._r, self._par_rebuild)
         self._partial_credits(hot)
         self._install(new, g_ref, x)
 
-    def _hot_search(self, x: np.ndarray, hot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The current skins' pairs with a ``hot`` element (:func:`_k._hot_pairs_gaps`, which marks
-        the oversize elements hot too): over the threads as the full search when it runs on them."""
-        args = (x, self._el, self._r, self._skin_el, self._fibre, self._s_lo, self._s_hi, self.exclusion_radii, hot)
+    def _search(self, kernel, x: np.ndarray, *extra) -> tuple[np.ndarray, np.ndarray]:
+        """``kernel`` (:func:`_k._build_pairs_gaps`, or :func:`_k._hot_pairs_gaps` with ``extra`` =
+        ``(hot,)``) at ``x`` with the elements' current skins: serial, or over the threads when the
+        rebuild runs on them (chunks to whichever thread is free; the same list either way)."""
+        args = (x, self._el, self._r, self._skin_el, self._fibre, self._s_lo, self._s_hi, self.exclusion_radii,
+                *extra)
         if not self._par_rebuild:
-            return _k._hot_pairs_gaps(*args)
+            return kernel(*args)
         import numba
 
         nt = numba.get_num_threads()
-        with numba.parallel_chunksize(1):  # chunks to whichever thread is free (a shared machine)
-            return _k._hot_pairs_gaps(*args, parallel=True, n_chunks=8 * nt, n_parts=nt)
+        with numba.parallel_chunksize(1):  # (a shared machine)
+            return kernel(*args, parallel=True, n_chunks=8 * nt, n_parts=nt)
 
     def _partial_credits(self, hot: np.ndarray) -> None:
         """The skin credits after a partial search from ``hot`` (with the oversize elements it

@@ -372,7 +372,7 @@ class NodeChainContact(BeamContact):
         their entries built again. The entries, their order and their history are those of a
         rebuild from the merged list (tested); only the kept entries' bounds are lower.
         """
-        new_p, new_g = self._hot_search(x, hot)
+        new_p, new_g = self._search(_k._hot_pairs_gaps, x, hot)  # (marks oversize hot)
         pairs, changed, _ = _k._merge_pairs(self._pairs, hot, new_p)
         node_aff, touch = _kn._affected_nodes(changed, self._el, self._node_el)
         sub = _kn._pairs_touching(pairs, touch)
